@@ -1,0 +1,57 @@
+"""The backend protocol: `open() -> BackendInfo`, `exchange(drive_v) -> Sample`, `close()`.
+
+Implemented by the in-process simulated rig (`rig.backends.sim`) and the EtherCAT master
+(`rig.backends.ethercat`) alike and chosen by the campaign's `rig.backend` field. `exchange` is called
+once per cycle from the loop thread: it writes the drive command, reads the inputs and returns them in
+SI units. It must not allocate per call beyond Python floats: it fills and returns the same `Sample`
+object every cycle (copy the fields out if you keep them).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+__all__ = ["Backend", "BackendError", "BackendInfo", "Sample"]
+
+
+class BackendError(RuntimeError):
+    """The hardware (or its stand-in) failed in a way that must end the run."""
+
+
+@dataclass(slots=True)
+class Sample:
+    """One cycle's inputs in SI units; `ok` is False for a cycle whose inputs are not fresh
+    (a lost frame, a working-counter error): the values are then the last good ones."""
+
+    force_n: float = 0.0
+    displacement_m: float = 0.0
+    ok: bool = True
+    bad_cycles: int = 0  # consecutive bad cycles so far (0 when ok)
+
+
+@dataclass(frozen=True)
+class BackendInfo:
+    """Identity of what the run talks to, recorded with the run."""
+
+    kind: str                     # "sim" | "ethercat"
+    cycle_s: float                # the cycle period the backend expects, s
+    description: str              # human-readable identity (plant and seed, or the slaves found)
+    details: dict[str, str] = field(default_factory=dict)
+    drive_limit_v: float = 10.0   # the DAC's range: |drive| is saturated to this, V
+
+
+class Backend(Protocol):
+    """What the cyclic loop needs from the rig."""
+
+    def open(self) -> BackendInfo:
+        """Bring the rig up; outputs at their safe state (0 V)."""
+        ...
+
+    def exchange(self, drive_v: float) -> Sample:
+        """Write the drive command (V), advance one cycle, return that cycle's inputs (SI)."""
+        ...
+
+    def close(self) -> None:
+        """Outputs to their safe state, release the hardware. Safe to call twice."""
+        ...

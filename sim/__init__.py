@@ -1,0 +1,4 @@
+"""Physics and hardware stand-ins: the paper's model, its linear and nonlinear solutions, the rig plant.
+
+`sim` imports nothing from `rig` or `analysis`.
+"""
