@@ -1,0 +1,147 @@
+"""The campaign folder: where each run goes, the manifest, and the rules of `--resume`.
+
+Layout (documented in docs/campaign-folder.md)::
+
+    OUT/
+      manifest.json              campaign identity, the planned runs, the state of each
+      campaign.yaml              the resolved campaign configuration (as run)
+      runs/<scenario>/L<i>-<Q0>N/rep<r>.h5    one HDF5 file per run
+      feedforward/<scenario>/L<i>-<Q0>N.json  drive profiles learned per level
+      aside/                     files of interrupted runs, moved before a rerun (never deleted)
+
+The run files are the truth: a run counts as complete only if its file says so. The manifest is an
+index written atomically (temporary file + rename) after every run, so a killed campaign leaves it
+either old or new, never torn.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+__all__ = ["CampaignFolder", "FolderError", "PlannedRun", "plan_runs"]
+
+MANIFEST = "manifest.json"
+MANIFEST_VERSION = 1
+
+
+class FolderError(ValueError):
+    """The output folder cannot take this campaign (another campaign's, or complete runs without
+    --resume); the message says what to do."""
+
+
+@dataclass(frozen=True)
+class PlannedRun:
+    """One run of the plan: scenario x level x repetition (1-based level index and repetition)."""
+
+    scenario: str
+    level_index: int
+    level_n: float
+    repetition: int
+
+    @property
+    def level_key(self) -> str:
+        """Folder name of the level, e.g. `L3-5N`."""
+        return f"L{self.level_index}-{self.level_n:g}N"
+
+    @property
+    def run_id(self) -> str:
+        """Stable identity, e.g. `safe/L3-5N/rep07`."""
+        return f"{self.scenario}/{self.level_key}/rep{self.repetition:02d}"
+
+
+def plan_runs(scenarios: Iterable[str], levels_n: Iterable[float], repetitions: int
+              ) -> list[PlannedRun]:
+    """Scenarios x levels x repetitions, in acquisition order (scenario, then level, then rep)."""
+    levels = list(levels_n)
+    return [PlannedRun(s, i + 1, float(q), r) for s in scenarios
+            for i, q in enumerate(levels) for r in range(1, repetitions + 1)]
+
+
+def campaign_identity(name: str, config_yaml: str) -> str:
+    """A digest of the resolved configuration: the same campaign has the same identity."""
+    return f"{name}:{hashlib.sha256(config_yaml.encode()).hexdigest()[:16]}"
+
+
+class CampaignFolder:
+    """One campaign's output folder. `is_complete(path)` tells whether a run file is complete (the
+    recorder's reader decides; injected so that this module does no HDF5)."""
+
+    def __init__(self, root: str | Path, identity: str,
+                 is_complete: Callable[[Path], bool]) -> None:
+        self.root = Path(root)
+        self.identity = identity
+        self._is_complete = is_complete
+
+    def run_path(self, run: PlannedRun) -> Path:
+        """Where the run's HDF5 file goes."""
+        return self.root / "runs" / run.scenario / run.level_key / f"rep{run.repetition:02d}.h5"
+
+    def feedforward_path(self, run: PlannedRun) -> Path:
+        """Where the drive profile learned for the run's scenario and level is kept."""
+        return self.root / "feedforward" / run.scenario / f"{run.level_key}.json"
+
+    def complete(self, run: PlannedRun) -> bool:
+        """True if the run's file exists and says it is complete."""
+        path = self.run_path(run)
+        return path.exists() and self._is_complete(path)
+
+    def prepare(self, plan: list[PlannedRun], config_yaml: str, *,
+                resume: bool) -> list[PlannedRun]:
+        """Check the folder may take this campaign; return the runs still to do (in order).
+
+        A folder of another campaign is refused; a folder of this campaign with complete runs is
+        refused unless `resume`. Nothing is deleted or overwritten here.
+        """
+        manifest = self.root / MANIFEST
+        if manifest.exists():
+            try:
+                old = json.loads(manifest.read_text())
+            except (OSError, json.JSONDecodeError) as exc:
+                raise FolderError(f"{manifest}: unreadable manifest ({exc}); choose another --out"
+                                  ) from None
+            if old.get("identity") != self.identity:
+                raise FolderError(
+                    f"{self.root}: holds another campaign ({old.get('identity')!r}, this one is "
+                    f"{self.identity!r}); choose another --out")
+            done = [r for r in plan if self.complete(r)]
+            if done and not resume:
+                raise FolderError(f"{self.root}: {len(done)} run(s) of this campaign are complete; "
+                                  "pass --resume to continue it, or choose another --out")
+        elif self.root.exists() and any(self.root.iterdir()):
+            raise FolderError(f"{self.root}: not empty and not a campaign folder; "
+                              "choose another --out")
+        self.root.mkdir(parents=True, exist_ok=True)
+        (self.root / "campaign.yaml").write_text(config_yaml)
+        todo = [r for r in plan if not self.complete(r)]
+        self.write_manifest(plan)
+        return todo
+
+    def set_aside(self, run: PlannedRun) -> Path | None:
+        """Move an interrupted run's file out of the way before rerunning it (never deleted)."""
+        path = self.run_path(run)
+        if not path.exists():
+            return None
+        stamp = time.strftime("%Y%m%dT%H%M%S")
+        aside = self.root / "aside" / f"{run.run_id.replace('/', '_')}.{stamp}.h5"
+        aside.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(path, aside)
+        return aside
+
+    def write_manifest(self, plan: list[PlannedRun]) -> None:
+        """Rewrite the manifest atomically with the current state of every planned run."""
+        runs = []
+        for r in plan:
+            path = self.run_path(r)
+            state = "complete" if self.complete(r) else ("incomplete" if path.exists() else "todo")
+            runs.append({**asdict(r), "run_id": r.run_id, "state": state,
+                         "file": str(path.relative_to(self.root))})
+        body = {"manifest_version": MANIFEST_VERSION, "identity": self.identity, "runs": runs}
+        tmp = self.root / (MANIFEST + ".tmp")
+        tmp.write_text(json.dumps(body, indent=1))
+        os.replace(tmp, self.root / MANIFEST)
