@@ -42,7 +42,7 @@ def _sdof(fn_hz: float, zeta: float, mass_kg: float = 35.0):
 
 
 def _two_dof():
-    """Driven mass 35 kg on the ground, a 10 kg member on it: modes near 2.3 and 5.1 Hz."""
+    """Driven mass 35 kg on the ground, a 10 kg member on it: modes at 2.0 and 4.6 Hz."""
     k1, k2 = 8.0e3, 6.0e3
     k = np.array([[k1 + k2, -k2], [-k2, k2]])
     return _mdof([35.0, 10.0], k, 1.5e-2 * k + 2.0 * np.eye(2))
