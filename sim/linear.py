@@ -1,0 +1,293 @@
+"""The linear limits of the paper's model: frictionless (beta = 0) and fully-stuck systems.
+
+Everything is in the paper's non-dimensional groups (see `sim.model`): frequencies are relative to
+sqrt(k/m) (rho for a forcing frequency, omega_r = rho * Omegabar_r for a natural one), displacements
+are xbar = x k / Q0 and forces are relative to Q0. A harmonic force sin(tau) e_d has the complex
+amplitude 1, and the steady response xbar(tau) = Im(X e^{i tau}) of Eq. (3) without friction solves
+
+    D(rho) X = e_d,    D(rho) = K - rho^2 M + i rho C                                      (*)
+
+so every phase here is relative to the force.
+
+Sticking (Sec. 2.3, Eqs. 12-16). While m_j sticks at its rest position the rest moves as the
+fully-stuck system (`Chain.stuck`) and the contact supplies the holding force H that keeps m_j at
+rest. The exact criterion is |H(rho)| <= mu * beta: the static level mu*beta (not the kinetic beta
+of Eq. 12), and H includes the dampers acting on m_j (not only the springs of Eq. 13). It assumes
+that m_j sticks where the spring preload is zero (its rest position); a mass stuck elsewhere carries
+a static preload, which this linear criterion does not see. The breakaway frequencies are where
+|H| = mu * beta; see `breakaway_frequencies` and `paper_breakaway` for the paper's closed forms.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import linear_sum_assignment
+
+from sim.breakaway import Magnitude, feature_grid, level_crossings, refine_extrema
+from sim.model import Chain, ModelError
+
+__all__ = [
+    "Modes",
+    "RegimeMap",
+    "beta_lim",
+    "breakaway_frequencies",
+    "frf",
+    "holding_force",
+    "modes",
+    "paper_beta_lim",
+    "paper_breakaway",
+    "regime_map",
+    "stuck_frf",
+    "stuck_possible",
+]
+
+
+@dataclass(frozen=True)
+class Modes:
+    """Modal data of a linear chain (frequencies relative to sqrt(k/m), ascending).
+
+    `frequencies`: undamped natural frequencies omega_r (Table B.1 lists them); `damping_ratios`:
+    -Re(s)/|s| of the damped eigenvalue s matched to each mode (0 for a rigid-body mode, 1 for an
+    overdamped mode, whose eigenvalues are real); `shapes`: (n, n_modes) undamped shapes with
+    phi.T M phi = I, each signed so that its first non-negligible component is positive.
+    """
+
+    frequencies: NDArray[np.float64]
+    damping_ratios: NDArray[np.float64]
+    shapes: NDArray[np.float64]
+
+
+def quadratic_eigenvalues(mass: NDArray[np.float64], damping: NDArray[np.float64],
+                          stiffness: NDArray[np.float64]) -> NDArray[np.complex128]:
+    """The finite roots s of det(s^2 M + s C + K) = 0 (any square, possibly singular M)."""
+    n = mass.shape[0]
+    if n == 0:
+        return np.zeros(0, dtype=complex)
+    eye, zero = np.eye(n), np.zeros((n, n))
+    a = np.block([[zero, eye], [-stiffness, -damping]])
+    b = np.block([[eye, zero], [zero, mass]])
+    s = scipy.linalg.eig(a, b, right=False)
+    return s[np.isfinite(s)]
+
+
+def modes(chain: Chain) -> Modes:
+    """Undamped frequencies and mass-normalized shapes, and the modal damping ratios of `chain`.
+
+    Each mode r is matched to one damped eigenvalue s (Im s >= 0) by a minimum-cost assignment of
+    |s - i omega_r|, which is exact for proportional damping and robust when modes are close.
+    """
+    eigenvalues, shapes = scipy.linalg.eigh(chain.stiffness, chain.mass)
+    frequencies = np.sqrt(np.clip(eigenvalues, 0.0, None))
+    lead = np.argmax(np.abs(shapes) > 1e-9 * np.abs(shapes).max(axis=0), axis=0)
+    shapes = shapes * np.sign(shapes[lead, np.arange(chain.n)])
+    s = quadratic_eigenvalues(chain.mass, chain.damping, chain.stiffness)
+    s = s[s.imag >= 0]
+    rows, cols = linear_sum_assignment(np.abs(s[None, :] - 1j * frequencies[:, None]))
+    matched = s[cols[np.argsort(rows)]]
+    size = np.abs(matched)
+    damping_ratios = np.divide(-matched.real, size, out=np.zeros(chain.n), where=size > 0)
+    return Modes(frequencies, damping_ratios, shapes)
+
+
+def _rho_grid(rho: ArrayLike) -> NDArray[np.float64]:
+    """`rho` as a 1-D array of finite values >= 0; `ModelError` names `rho` otherwise."""
+    grid = np.atleast_1d(np.asarray(rho, dtype=float))
+    if grid.ndim != 1 or grid.size == 0:
+        raise ModelError(f"rho: expected a non-empty 1-D grid of frequency ratios, "
+                         f"got shape {grid.shape}")
+    bad = ~np.isfinite(grid) | (grid < 0)
+    if bad.any():
+        raise ModelError(f"rho: expected finite values >= 0, got {float(grid[bad][0])!r}")
+    return grid
+
+
+def _dynamic_stiffness(chain: Chain, rho: NDArray[np.float64]) -> NDArray[np.complex128]:
+    """D(rho) of Eq. (*), shape (len(rho), n, n)."""
+    r = rho[:, None, None]
+    return chain.stiffness - r**2 * chain.mass + 1j * r * chain.damping
+
+
+def frf(chain: Chain, rho: ArrayLike) -> NDArray[np.complex128]:
+    """Frictionless complex transmissibility X(rho) = D(rho)^-1 e_d, shape (len(rho), n).
+
+    The contact is ignored (beta = 0). Units: xbar = x k / Q0 per unit force on the driven DOF.
+    """
+    grid = _rho_grid(rho)
+    force = np.zeros((grid.size, chain.n, 1), dtype=complex)
+    force[:, chain.driven] = 1.0
+    return np.linalg.solve(_dynamic_stiffness(chain, grid), force)[..., 0]
+
+
+def _contact(chain: Chain) -> int:
+    if chain.contact is None:
+        raise ModelError("contact: expected a contact DOF for a fully-stuck system, got None")
+    return chain.contact
+
+
+def stuck_frf(chain: Chain, rho: ArrayLike) -> NDArray[np.complex128]:
+    """FRF of the fully-stuck system (`chain.stuck()`) on all n DOFs, the contact DOF = 0.
+
+    When the contact is on the driven mass (j == d) nothing else is forced: all zeros.
+    """
+    grid = _rho_grid(rho)
+    j = _contact(chain)
+    out = np.zeros((grid.size, chain.n), dtype=complex)
+    if j != chain.driven:
+        out[:, chain.free_dofs_when_stuck()] = frf(chain.stuck(), grid)
+    return out
+
+
+def holding_force(chain: Chain, rho: ArrayLike) -> NDArray[np.complex128]:
+    """Complex amplitude (per unit Q0) of the force the contact exerts on m_j to hold it at rest.
+
+    H = (D(rho) X*)_j - delta_jd, with X* = `stuck_frf`: it balances the springs and dampers acting
+    on m_j and, when j == d, the external force (then H = -1). In Eq. (3) beta f = -H while m_j
+    sticks, so the contact can stick iff |H| <= mu * beta. For configuration 1 of the paper
+    (j = 1, d = 2): H = -(1 + 2 i xi* rho) X2*, of which Eq. (13) keeps only the spring part.
+    """
+    grid = _rho_grid(rho)
+    j = _contact(chain)
+    x_stuck = stuck_frf(chain, grid)
+    row = _dynamic_stiffness(chain, grid)[:, j, :]
+    return np.einsum("rk,rk->r", row, x_stuck) - (1.0 if j == chain.driven else 0.0)
+
+
+def _check_beta(beta: float) -> float:
+    if not (np.isfinite(beta) and beta >= 0):
+        raise ModelError(f"beta: expected a finite friction ratio >= 0, got {beta!r}")
+    return float(beta)
+
+
+def _holding_profile(chain: Chain) -> tuple[Magnitude, NDArray[np.float64], NDArray[np.float64]]:
+    """|H| as a function of rho, a grid of rho > 0 resolving all its peaks and dips, |H| on it.
+
+    The peaks of |H| are at the damped eigenvalues of the stuck system (the grid is dense there);
+    near a zero of H, |H| is V-shaped over a wide range, so the dip shows on the grid as a local
+    minimum and `refine_extrema` locates it like every peak.
+    """
+    j = _contact(chain)
+    if j == chain.driven:
+        poles = np.zeros(0, dtype=complex)
+    else:
+        stuck = chain.stuck()
+        poles = quadratic_eigenvalues(stuck.mass, stuck.damping, stuck.stiffness)
+    scale = max(1.0, float(np.abs(poles).max(initial=0.0)))
+
+    def magnitude(r: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.abs(holding_force(chain, r))
+
+    grid = feature_grid(poles, scale)
+    return magnitude, *refine_extrema(magnitude, grid, magnitude(grid))
+
+
+def breakaway_frequencies(chain: Chain, beta: float) -> NDArray[np.float64]:
+    """All rho > 0 with |H(rho)| = mu * beta, ascending (brentq on a grid refined at resonances).
+
+    Between two consecutive breakaway frequencies (and below the first, above the last) the fully
+    stuck state is either possible throughout or nowhere: `stuck_possible` at any rho inside
+    tells which. With |H(0)| > mu * beta (the paper's beta <= 1 for configuration 1) the range
+    below the first one is not stuck. A contact on the driven mass has |H| = 1: no breakaway.
+    """
+    level = chain.mu * _check_beta(beta)
+    if level == 0.0:
+        return np.zeros(0)
+    return level_crossings(*_holding_profile(chain), level)
+
+
+def stuck_possible(chain: Chain, rho: ArrayLike, beta: float) -> NDArray[np.bool_]:
+    """Whether the fully-stuck steady state exists at each rho: |H(rho)| <= mu * beta.
+
+    With mu > 1 it can coexist with a stick-slip solution; which one a test shows depends on the
+    history (`sim.steady` documents its choice).
+    """
+    level = chain.mu * _check_beta(beta)
+    return np.abs(holding_force(chain, rho)) <= level
+
+
+def beta_lim(chain: Chain) -> float:
+    """max over rho of |H(rho)| / mu: for beta above it the contact sticks at every frequency.
+
+    Infinite when the stuck system has an undamped mode (its peak of |H| is unbounded).
+    """
+    _, _, values = _holding_profile(chain)
+    return float(values.max()) / chain.mu
+
+
+def _check_xi(xi_star: float) -> float:
+    if not (np.isfinite(xi_star) and 0 <= xi_star < np.sqrt(0.5)):
+        raise ModelError(f"xi_star: expected a damping ratio in [0, 1/sqrt(2)), got {xi_star!r}")
+    return float(xi_star)
+
+
+def paper_breakaway(xi_star: float, beta: float) -> tuple[float, float]:
+    """The paper's breakaway frequencies (rho_B1, rho_B2), Eqs. (14)-(15) corrected.
+
+    Eq. (13), |X2*| = 1 / sqrt((1 - rho^2)^2 + 4 xi*^2 rho^2) = beta, is a quadratic in rho^2:
+
+        rho_B1,2^2 = (1 - 2 xi*^2) -/+ sqrt((1 - 2 xi*^2)^2 - (1 - 1/beta^2)).
+
+    Eq. (14) is rho_B1 (0 when beta <= 1); the printed Eq. (15) has both signs of rho_B2 wrong
+    (it prints "- sqrt(... + (1 - 1/beta^2))"); the form above gives sqrt(2 (1 - 2 xi*^2)) at
+    beta = 1, as the text says. Stick-slip for rho_B1 < rho < rho_B2, fully stuck outside; for
+    beta > `paper_beta_lim` there is no such interval and both are NaN.
+
+    This is configuration 1 only (j = 1, d = 2, delta = 0), spring force only and the kinetic level
+    beta. The exact criterion (`breakaway_frequencies`) uses |H| = sqrt(1 + 4 xi*^2 rho^2) |X2*|
+    and mu * beta = L: rho^2 = a -/+ sqrt(a^2 - (1 - 1/L^2)) with a = 1 - 2 xi*^2 (1 - 1/L^2);
+    with mu = 1 the two differ by O(xi*^2 / beta^2) in rho^2.
+    """
+    xi = _check_xi(xi_star)
+    if not (np.isfinite(beta) and beta > 0):
+        raise ModelError(f"beta: expected a finite friction ratio > 0, got {beta!r}")
+    a = 1.0 - 2.0 * xi**2
+    discriminant = a**2 - (1.0 - 1.0 / beta**2)
+    if discriminant < 0:
+        return float("nan"), float("nan")
+    root = np.sqrt(discriminant)
+    rho_b1 = 0.0 if beta <= 1 else float(np.sqrt(a - root))
+    return rho_b1, float(np.sqrt(a + root))
+
+
+def paper_beta_lim(xi_star: float) -> float:
+    """Eq. (16): beta_lim = 1 / (2 xi* sqrt(1 - xi*^2)), the peak of Eq. (13) over rho.
+
+    The exact peak of |H| (damper term included) is larger by a factor 1 + O(xi*^2).
+    """
+    xi = _check_xi(xi_star)
+    return float("inf") if xi == 0 else 1.0 / (2.0 * xi * np.sqrt(1.0 - xi**2))
+
+
+@dataclass(frozen=True)
+class RegimeMap:
+    """Fig. 2(b) from the linear criteria: where the fully-stuck state is possible.
+
+    `stuck[b, r]` is `stuck_possible` at (beta[b], rho[r]); `breakaway[b]` the breakaway
+    frequencies of beta[b]; `beta_lim` as in `beta_lim`.
+    """
+
+    rho: NDArray[np.float64]
+    beta: NDArray[np.float64]
+    stuck: NDArray[np.bool_]
+    breakaway: list[NDArray[np.float64]]
+    beta_lim: float
+
+
+def regime_map(chain: Chain, rho: ArrayLike, beta: ArrayLike) -> RegimeMap:
+    """The regime map on the grid rho x beta (friction ratios beta >= 0)."""
+    rho_grid = _rho_grid(rho)
+    betas = np.atleast_1d(np.asarray(beta, dtype=float))
+    if betas.ndim != 1 or betas.size == 0:
+        raise ModelError(f"beta: expected a non-empty 1-D list of friction ratios, "
+                         f"got shape {betas.shape}")
+    for b in betas:
+        _check_beta(b)
+    magnitude, grid, values = _holding_profile(chain)
+    levels = chain.mu * betas
+    stuck = magnitude(rho_grid)[None, :] <= levels[:, None]
+    breakaway = [level_crossings(magnitude, grid, values, level) if level > 0 else np.zeros(0)
+                 for level in levels]
+    return RegimeMap(rho_grid, betas, stuck, breakaway, float(values.max()) / chain.mu)
