@@ -1,0 +1,477 @@
+"""Exact solution of the stick and slip phases of the paper's chain over one forcing period.
+
+Non-dimensional units of `sim.model`: tau = omega t, state z = (x, x') with ' = d/dtau, forces
+relative to Q0. Between two events the chain is linear:
+
+- m_j slides with s = sgn(x_j') (all n DOFs, state of size 2n):
+      rho^2 M x'' + rho C x' + K x = sin(tau) e_d - beta s e_j;
+- m_j sticks at x_j = x_j* (x_j' = 0); the other DOFs f (state of size 2(n - 1)) obey
+      rho^2 M_ff x_f'' + rho C_ff x_f' + K_ff x_f = sin(tau) e_d,f - K_fj x_j*,
+  and the contact supplies the holding force (the term beta f of Eq. 3)
+      lam(tau) = delta_jd sin(tau) - (K x + rho C x' + rho^2 M x'')_j        (x_j'' = 0),
+  which stays within the static level, |lam| <= mu beta.
+
+Each phase is solved in closed form from the eigendecomposition of its state matrix A = V L V^-1:
+z(tau) = V exp(L (tau - tau_a)) q + Im(Z e^{i tau}) + p z_c, where Z = (X, i X) is the harmonic
+particular solution (X the FRF of that system), z_c the static response per unit of the constant
+load p (p = beta s while sliding, p = x_j* while stuck) and q the modal coordinates fixed by the
+state at the phase start tau_a. The decompositions depend on rho only (`PhaseSystems`), so a sweep
+over beta reuses them. An event is bracketed on a grid of at least 24 points per period of the
+fastest eigenvalue (precomputed exponentials) and located by safeguarded Newton on the exact
+solution: a stop (x_j' = 0 while sliding; m_j then sticks if |lam| <= mu beta, else it slides on
+in the direction of lam) and a breakaway (|lam| = mu beta while stuck). Two sign changes closer than
+a grid step (a grazing contact) can be missed; this is the method's resolution limit.
+
+The monodromy matrix of one period (`propagate(..., jacobian=True)`) is the product of the phase
+transition matrices V exp(L dtau) V^-1 and the saltation matrices at the events,
+S = I + (f+ - f-) grad(g)^T / (grad(g) . f- + dg/dtau) for an event g(z, tau) = 0 between the
+vector fields f- and f+.
+"""
+
+from __future__ import annotations
+
+import cmath
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sim.model import Chain, ModelError
+
+__all__ = ["LinearSystem", "Period", "Phase", "PhaseSystems", "initial_mode", "propagate"]
+
+TWO_PI = 2.0 * math.pi
+_POINTS_PER_OSCILLATION = 24  # grid points per period of the fastest eigenvalue (and per 2 pi)
+_MAX_DEFECT = 1e10  # condition number of the eigenvectors beyond which a phase is rejected
+
+
+def _state_matrix(mass: NDArray[np.float64], stiffness: NDArray[np.float64],
+                  damping: NDArray[np.float64], rho: float) -> NDArray[np.float64]:
+    """A of z' = A z for rho^2 M x'' + rho C x' + K x = 0, z = (x, x')."""
+    m = mass.shape[0]
+    inv_mass = np.linalg.inv(mass) if m else mass
+    state = np.zeros((2 * m, 2 * m))
+    state[:m, m:] = np.eye(m)
+    state[m:, :m] = -inv_mass @ stiffness / rho**2
+    state[m:, m:] = -inv_mass @ damping / rho
+    return state
+
+
+@dataclass(frozen=True)
+class LinearSystem:
+    """One linear phase: rho^2 M x'' + rho C x' + K x = sin(tau) b - p u, state z = (x, x')."""
+
+    eigenvalues: NDArray[np.complex128]  # (m,) of the state matrix, per unit tau
+    vectors: NDArray[np.complex128]  # (m, m) V
+    inverse: NDArray[np.complex128]  # (m, m) V^-1
+    harmonic: NDArray[np.complex128]  # (m,) Z = (X, i X): particular response Im(Z e^{i tau})
+    static: NDArray[np.float64]  # (m,) response to the unit load p = 1: (-K^-1 u, 0)
+    step: float  # event grid step in tau
+    table: NDArray[np.complex128]  # (k, m) exp(eigenvalues * step * k), k = 0, 1, ...
+    phasors: NDArray[np.complex128]  # (k,) exp(i step k)
+
+    @classmethod
+    def build(cls, mass: NDArray[np.float64], stiffness: NDArray[np.float64],
+              damping: NDArray[np.float64], rho: float, force: NDArray[np.float64],
+              load: NDArray[np.float64]) -> LinearSystem:
+        """Decompose the phase; `ModelError` if it is defective or resonant without damping."""
+        m = mass.shape[0]
+        state = _state_matrix(mass, stiffness, damping, rho)
+        eigenvalues, vectors = np.linalg.eig(state)
+        eigenvalues = eigenvalues.astype(complex)
+        vectors = vectors.astype(complex)
+        inverse = np.linalg.inv(vectors) if m else vectors
+        if m and np.linalg.norm(vectors) * np.linalg.norm(inverse) > _MAX_DEFECT:
+            raise ModelError(f"damping: expected a diagonalizable phase system at rho = {rho!r} "
+                             "(no critically damped mode), got a defective one")
+        try:
+            amplitude = np.linalg.solve(stiffness - rho**2 * mass + 1j * rho * damping,
+                                        force.astype(complex)) if m else np.zeros(0, complex)
+        except np.linalg.LinAlgError:
+            amplitude = np.full(m, np.inf)
+        if not np.all(np.isfinite(amplitude)):
+            raise ModelError(f"rho: expected a frequency ratio away from an undamped natural "
+                             f"frequency, got {rho!r}")
+        static = -np.linalg.solve(stiffness, load) if m else np.zeros(0)
+        fastest = max(1.0, float(np.abs(eigenvalues).max(initial=0.0)))
+        step = TWO_PI / (_POINTS_PER_OSCILLATION * fastest)
+        k = np.arange(math.ceil(TWO_PI / step) + 2)
+        return cls(eigenvalues, vectors, inverse, np.concatenate([amplitude, 1j * amplitude]),
+                   np.concatenate([static, np.zeros(m)]), step,
+                   np.exp(np.outer(step * k, eigenvalues)), np.exp(1j * step * k))
+
+    def modal(self, tau: float, z: NDArray[np.float64], p: float) -> NDArray[np.complex128]:
+        """Modal coordinates q of the state `z` at `tau` under the constant load `p`."""
+        particular = (self.harmonic * complex(math.cos(tau), math.sin(tau))).imag
+        return self.inverse @ (z - particular - p * self.static)
+
+    def state(self, tau: float, start: float, q: NDArray[np.complex128], p: float
+              ) -> NDArray[np.float64]:
+        """The state at `tau` of the phase that started at `start` with modal coordinates `q`."""
+        e = np.exp(self.eigenvalues * (tau - start))
+        return ((self.vectors @ (e * q)).real
+                + (self.harmonic * complex(math.cos(tau), math.sin(tau))).imag
+                + p * self.static)
+
+    def transition(self, duration: float) -> NDArray[np.float64]:
+        """d z(tau_a + duration) / d z(tau_a)."""
+        return ((self.vectors * np.exp(self.eigenvalues * duration)) @ self.inverse).real
+
+
+class PhaseSystems:
+    """The slip and stick phases of `chain` at the frequency ratio `rho` (independent of beta)."""
+
+    def __init__(self, chain: Chain, rho: float) -> None:
+        if chain.contact is None:
+            raise ModelError("contact: expected a contact DOF for stick-slip phases, got None")
+        n, j, d = chain.n, chain.contact, chain.driven
+        mass, stiffness, damping = chain.mass, chain.stiffness, chain.damping
+        if np.linalg.eigvalsh(stiffness).min() <= 1e-12 * np.abs(stiffness).max(initial=1.0):
+            raise ModelError("stiffness: expected a positive definite matrix (every DOF held by "
+                             "springs to the ground), got a singular one")
+        self.chain, self.rho, self.n, self.j, self.d, self.mu = chain, rho, n, j, d, chain.mu
+        e_d, e_j = np.eye(n)[d], np.eye(n)[j]
+        self.slip = LinearSystem.build(mass, stiffness, damping, rho, e_d, e_j)
+        free = chain.free_dofs_when_stuck()
+        self.free = free
+        self.free_state = np.concatenate([free, n + free])
+        ff, fj = np.ix_(free, free), (free, j)
+        self.stick = LinearSystem.build(mass[ff], stiffness[ff], damping[ff], rho, e_d[free],
+                                        stiffness[fj])
+        # Holding force lam = hold_row . z_f + hold_xj x_j* + hold_sin sin(tau); G carries the
+        # inertia coupling M_jf M_ff^-1 (zero for a diagonal mass matrix).
+        coupling = mass[j, free] @ np.linalg.inv(mass[ff]) if free.size else np.zeros(0)
+        self.hold_row = -np.concatenate([stiffness[j, free] - coupling @ stiffness[ff],
+                                         rho * (damping[j, free] - coupling @ damping[ff])])
+        self.hold_xj = -float(stiffness[j, j] - coupling @ stiffness[fj])
+        self.hold_sin = float(e_d[j] - coupling @ e_d[free])
+        self.hold_grad = np.zeros(2 * n)
+        self.hold_grad[self.free_state] = self.hold_row
+        self.hold_grad[j] = self.hold_xj
+        self.hold_modal = self.hold_row @ self.stick.vectors
+        self.hold_harmonic = complex(self.hold_row @ self.stick.harmonic + self.hold_sin)
+        self.hold_static = float(self.hold_row @ self.stick.static + self.hold_xj)
+        # Vector fields: sliding z' = A z + b sin(tau) + beta s g; stuck z' = A* z + b* sin(tau).
+        inv_mass = np.linalg.inv(mass)
+        self.slip_matrix = _state_matrix(mass, stiffness, damping, rho)
+        self.slip_force = np.concatenate([np.zeros(n), inv_mass[:, d] / rho**2])
+        self.slip_friction = np.concatenate([np.zeros(n), -inv_mass[:, j] / rho**2])
+        self.stick_matrix = np.zeros((2 * n, 2 * n))
+        self.stick_force = np.zeros(2 * n)
+        if free.size:
+            inv_free = np.linalg.inv(mass[ff])
+            self.stick_matrix[free, n + free] = 1.0
+            self.stick_matrix[n + free, :n] = -inv_free @ stiffness[free] / rho**2
+            self.stick_matrix[n + free, n:] = -inv_free @ damping[free] / rho
+            self.stick_matrix[:, n + j] = 0.0
+            self.stick_force[n + free] = inv_free @ e_d[free] / rho**2
+
+    def hold(self, tau: float, z: NDArray[np.float64]) -> float:
+        """The holding force lam on m_j in the state `z` (with x_j' taken as 0) at `tau`."""
+        return float(self.hold_grad @ z + self.hold_sin * math.sin(tau))
+
+    def stuck_amplitude(self) -> float:
+        """|lam| amplitude of the fully-stuck orbit with m_j at its rest position."""
+        return abs(self.hold_harmonic)
+
+    def slip_field(self, tau: float, z: NDArray[np.float64], s: float, beta: float
+                   ) -> NDArray[np.float64]:
+        """dz/dtau while m_j slides with sgn(x_j') = s."""
+        return self.slip_matrix @ z + math.sin(tau) * self.slip_force + beta * s * self.slip_friction
+
+    def stick_field(self, tau: float, z: NDArray[np.float64]) -> NDArray[np.float64]:
+        """dz/dtau while m_j sticks (x_j' = x_j'' = 0)."""
+        return self.stick_matrix @ z + math.sin(tau) * self.stick_force
+
+    def stick_transition(self, duration: float) -> NDArray[np.float64]:
+        """d z(tau_a + duration) / d z(tau_a) for the full state while m_j sticks."""
+        n, j = self.n, self.j
+        out = np.zeros((2 * n, 2 * n))
+        out[j, j] = 1.0
+        phi = self.stick.transition(duration)
+        out[np.ix_(self.free_state, self.free_state)] = phi
+        out[self.free_state, j] = self.stick.static - phi @ self.stick.static
+        return out
+
+
+@dataclass(frozen=True)
+class Phase:
+    """One stick (mode 0) or slip (mode = sgn(x_j') = +-1) interval [start, end] of tau."""
+
+    mode: int
+    start: float
+    end: float
+    q: NDArray[np.complex128]  # modal coordinates at `start`
+    p: float  # the phase's constant load: beta * mode while sliding, x_j* while stuck
+
+
+@dataclass(frozen=True)
+class Period:
+    """One forcing period from `start` to `start + 2 pi`: its phases, end state and monodromy."""
+
+    start: float
+    phases: tuple[Phase, ...]
+    end_state: NDArray[np.float64]
+    monodromy: NDArray[np.float64] | None
+
+    def stops(self) -> int:
+        """Velocity zeros of m_j: slip phases that end in an event (not at the period end)."""
+        return sum(1 for ph in self.phases if ph.mode != 0 and ph.end < self.start + TWO_PI)
+
+    def stuck_time(self) -> float:
+        """Total duration (in tau) of the stick phases."""
+        return sum(ph.end - ph.start for ph in self.phases if ph.mode == 0)
+
+    def stick_phases(self, minimum: float = 0.0) -> int:
+        """Stick intervals longer than `minimum`, counting one that wraps the period end once."""
+        count = sum(1 for ph in self.phases if ph.mode == 0 and ph.end - ph.start > minimum)
+        first, last = self.phases[0], self.phases[-1]
+        if len(self.phases) > 1 and first.mode == 0 and last.mode == 0:
+            count -= 1
+        return max(count, 0)
+
+    def sample(self, systems: PhaseSystems, tau: NDArray[np.float64]
+               ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """x and x' at the times `tau` (taken modulo 2 pi onto this period), each (len(tau), n)."""
+        n = systems.n
+        local = self.start + np.mod(np.asarray(tau, dtype=float) - self.start, TWO_PI)
+        out = np.zeros((local.size, 2 * n))
+        starts = np.array([ph.start for ph in self.phases])
+        which = np.clip(np.searchsorted(starts, local, side="right") - 1, 0, len(starts) - 1)
+        for index, ph in enumerate(self.phases):
+            t = local[which == index]
+            if t.size == 0:
+                continue
+            system = systems.slip if ph.mode else systems.stick
+            e = np.exp(np.outer(t - ph.start, system.eigenvalues))
+            z = ((e * ph.q) @ system.vectors.T).real + np.imag(
+                np.exp(1j * t)[:, None] * system.harmonic) + ph.p * system.static
+            if ph.mode:
+                out[which == index] = z
+            else:
+                rows = np.flatnonzero(which == index)
+                out[np.ix_(rows, systems.free_state)] = z
+                out[rows, systems.j] = ph.p
+        return out[:, :n], out[:, n:]
+
+    def harmonic(self, systems: PhaseSystems) -> NDArray[np.complex128]:
+        """First harmonic X = (i / pi) integral x(tau) e^{-i tau} dtau over the period (Eq. 17),
+        integrated in closed form phase by phase."""
+        n = systems.n
+        total = np.zeros(n, dtype=complex)
+        for ph in self.phases:
+            system = systems.slip if ph.mode else systems.stick
+            m = system.eigenvalues.size // 2
+            a, b = ph.start, ph.end
+            ea, eb = np.exp(-1j * a), np.exp(-1j * b)
+            shifted = system.eigenvalues - 1j
+            modal = system.vectors[:m] @ (ph.q * ea * np.expm1(shifted * (b - a)) / shifted)
+            amplitude = system.harmonic[:m]
+            forced = (amplitude * (b - a)
+                      - np.conj(amplitude) * (eb**2 - ea**2) / (-2j)) / (2j)
+            constant = 1j * (eb - ea) * ph.p * system.static[:m]
+            part = modal + forced + constant
+            if ph.mode:
+                total += part
+            else:
+                total[systems.free] += part
+                total[systems.j] += 1j * (eb - ea) * ph.p
+        return 1j / math.pi * total
+
+
+def initial_mode(systems: PhaseSystems, beta: float, tau: float, z: NDArray[np.float64]) -> int:
+    """The phase a state starts in: the sign of x_j', or, at x_j' = 0, stick when the holding
+    force is within mu beta, else slip in its direction."""
+    v = z[systems.n + systems.j]
+    if v != 0.0:
+        return 1 if v > 0 else -1
+    hold = systems.hold(tau, z)
+    return 0 if abs(hold) <= systems.mu * beta else (1 if hold > 0 else -1)
+
+
+def _refine(fun, a: float, b: float, fa: float, fb: float) -> float:  # noqa: ANN001
+    """The root in [a, b] of fun (-> value, derivative) with fun(a) = fa and fun(b) = fb of the
+    other sign: from the secant point, Newton steps kept inside the shrinking bracket, bisection
+    when a step leaves it."""
+    positive_left = fa > 0
+    x = a + (b - a) * fa / (fa - fb)
+    if not a < x < b:
+        x = 0.5 * (a + b)
+    for _ in range(100):
+        f, df = fun(x)
+        if (f > 0) == positive_left:
+            a = x
+        else:
+            b = x
+        tol = 4e-16 * max(1.0, abs(x))
+        if b - a <= tol or f == 0.0:
+            return x
+        step = x - f / df if df != 0.0 else 0.5 * (a + b)
+        if abs(step - x) <= tol:
+            return step
+        x = step if a < step < b else 0.5 * (a + b)
+    return x
+
+
+def _terms(eigenvalues: NDArray[np.complex128], weights: NDArray[np.complex128]
+           ) -> list[tuple[complex, complex]]:
+    return list(zip(eigenvalues.tolist(), weights.tolist(), strict=True))
+
+
+def _evaluate(terms: list[tuple[complex, complex]], c: complex, dt: float) -> tuple[float, float]:
+    """Re sum w e^{l dt} + Im(c e^{i dt}) and its derivative (plain complex arithmetic: faster
+    than numpy for a few terms)."""
+    value = slope = 0j
+    for eigenvalue, weight in terms:
+        e = cmath.exp(eigenvalue * dt) * weight
+        value += e
+        slope += eigenvalue * e
+    ph = c * complex(math.cos(dt), math.sin(dt))
+    return value.real + ph.imag, slope.real + ph.real
+
+
+def _first_crossing(values: NDArray[np.float64], positive: bool) -> int:
+    """Index of the first grid value <= 0 (`positive`: looking for the end of a positive run)."""
+    hits = np.flatnonzero(values <= 0.0 if positive else values > 0.0)
+    return int(hits[0]) if hits.size else -1
+
+
+def _grid(system: LinearSystem, start: float, end: float) -> tuple[NDArray[np.float64], int]:
+    """Grid times start + k step (k = 1..) strictly before `end`, then `end`; and their count."""
+    count = min(int((end - start) / system.step), system.table.shape[0] - 1)
+    while count > 0 and start + count * system.step >= end:
+        count -= 1
+    times = start + system.step * np.arange(1, count + 1)
+    return np.append(times, end), count
+
+
+def _slip_stop(systems: PhaseSystems, start: float, end: float, q: NDArray[np.complex128],
+               s: int) -> float | None:
+    """First tau in (start, end] where s x_j' reaches 0, or None."""
+    system, row = systems.slip, systems.n + systems.j
+    r = system.vectors[row] * q
+    c = system.harmonic[row] * complex(math.cos(start), math.sin(start))
+    terms = _terms(system.eigenvalues, r)
+
+    def velocity(tau: float) -> tuple[float, float]:
+        value, slope = _evaluate(terms, c, tau - start)
+        return s * value, s * slope
+
+    times, count = _grid(system, start, end)
+    values = np.empty(count + 1)
+    values[:count] = s * ((system.table[1:count + 1] @ r).real
+                          + (c * system.phasors[1:count + 1]).imag)
+    values[count] = velocity(end)[0]
+    k = _first_crossing(values, positive=True)
+    if k < 0:
+        return None
+    left = start if k == 0 else times[k - 1]
+    f_left = velocity(left)[0]
+    if f_left <= 0.0:  # the phase starts at x_j' = 0: find a point where s x_j' > 0 first
+        width = times[0] - start
+        for _ in range(40):
+            width *= 0.5
+            f_left = velocity(start + width)[0]
+            if f_left > 0.0:
+                left = start + width
+                break
+        else:
+            return start
+    return _refine(velocity, left, times[k], f_left, values[k])
+
+
+def _breakaway(systems: PhaseSystems, beta: float, start: float, end: float,
+               q: NDArray[np.complex128], x_stuck: float) -> float | None:
+    """First tau in (start, end] where |lam| reaches mu beta while stuck, or None."""
+    system, level = systems.stick, systems.mu * beta
+    r = systems.hold_modal * q
+    c = systems.hold_harmonic * complex(math.cos(start), math.sin(start))
+    offset = systems.hold_static * x_stuck
+    terms = _terms(system.eigenvalues, r)
+
+    def hold(tau: float) -> tuple[float, float]:
+        value, slope = _evaluate(terms, c, tau - start)
+        return value + offset, slope
+
+    times, count = _grid(system, start, end)
+    values = np.empty(count + 1)
+    values[:count] = ((system.table[1:count + 1] @ r).real
+                      + (c * system.phasors[1:count + 1]).imag + offset)
+    values[count] = hold(end)[0]
+    k = _first_crossing(np.abs(values) - level, positive=False)
+    if k < 0:
+        return None
+    sign = 1.0 if values[k] > 0 else -1.0
+
+    def excess(tau: float) -> tuple[float, float]:
+        value, slope = hold(tau)
+        return sign * value - level, sign * slope
+
+    left = start if k == 0 else times[k - 1]
+    f_left = excess(left)[0]
+    if f_left > 0.0:  # already at the level when the stick began (a grazing stop)
+        return left
+    return _refine(excess, left, times[k], f_left, sign * values[k] - level)
+
+
+def _saltation(f_before: NDArray[np.float64], f_after: NDArray[np.float64],
+               grad: NDArray[np.float64], rate: float) -> NDArray[np.float64]:
+    """I + (f+ - f-) grad^T / rate, rate = grad . f- + dg/dtau."""
+    return np.eye(f_before.size) + np.outer(f_after - f_before, grad) / rate
+
+
+def propagate(systems: PhaseSystems, beta: float, start: float, z0: NDArray[np.float64],
+              *, jacobian: bool = False) -> Period:
+    """Integrate one period exactly from the state `z0` at `start`; optionally its monodromy."""
+    n, j, level = systems.n, systems.j, systems.mu * beta
+    end = start + TWO_PI
+    tau, z = start, np.array(z0, dtype=float)
+    mode = initial_mode(systems, beta, tau, z)
+    if mode == 0:
+        z[n + j] = 0.0
+    phases: list[Phase] = []
+    monodromy = np.eye(2 * n) if jacobian else None
+    grad_v = np.zeros(2 * n)
+    grad_v[n + j] = 1.0
+    while True:
+        if mode:
+            p = beta * mode
+            q = systems.slip.modal(tau, z, p)
+            stop = _slip_stop(systems, tau, end, q, mode)
+            t_end = end if stop is None else stop
+            phases.append(Phase(mode, tau, t_end, q, p))
+            new_z = systems.slip.state(t_end, tau, q, p)
+            if monodromy is not None:
+                monodromy = systems.slip.transition(t_end - tau) @ monodromy
+            if stop is None:
+                return Period(start, tuple(phases), new_z, monodromy)
+            new_z[n + j] = 0.0
+            hold = systems.hold(stop, new_z)
+            new_mode = 0 if abs(hold) <= level else (1 if hold > 0 else -1)
+            if monodromy is not None:
+                before = systems.slip_field(stop, new_z, mode, beta)
+                after = (systems.stick_field(stop, new_z) if new_mode == 0
+                         else systems.slip_field(stop, new_z, new_mode, beta))
+                monodromy = _saltation(before, after, grad_v, before[n + j]) @ monodromy
+        else:
+            x_stuck = float(z[j])
+            q = systems.stick.modal(tau, z[systems.free_state], x_stuck)
+            release = _breakaway(systems, beta, tau, end, q, x_stuck)
+            t_end = end if release is None else release
+            phases.append(Phase(0, tau, t_end, q, x_stuck))
+            new_z = np.zeros(2 * n)
+            new_z[systems.free_state] = systems.stick.state(t_end, tau, q, x_stuck)
+            new_z[j] = x_stuck
+            if monodromy is not None:
+                monodromy = systems.stick_transition(t_end - tau) @ monodromy
+            if release is None:
+                return Period(start, tuple(phases), new_z, monodromy)
+            hold = systems.hold(release, new_z)
+            new_mode = 1 if hold > 0 else -1
+            if monodromy is not None:
+                before = systems.stick_field(release, new_z)
+                after = systems.slip_field(release, new_z, new_mode, beta)
+                rate = systems.hold_grad @ before + systems.hold_sin * math.cos(release)
+                monodromy = _saltation(before, after, systems.hold_grad, rate) @ monodromy
+        tau, z, mode = t_end, new_z, new_mode
