@@ -16,7 +16,7 @@ from typing import Any, TypeVar
 import yaml
 from pydantic import BaseModel, ConfigDict, ValidationError
 
-__all__ = ["ConfigError", "StrictModel", "load_model", "parse_model"]
+__all__ = ["ConfigError", "KeyProblems", "StrictModel", "load_model", "parse_model"]
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -37,6 +37,19 @@ class ConfigError(ValueError):
 
 
 Path_ = tuple[str | int, ...]
+
+
+class KeyProblems(ValueError):
+    """Raised by a model validator for problems at keys below the model it validates.
+
+    Each problem (key path relative to that model, message, offending value) is reported at the
+    line of its own key; a plain ValueError would be reported at the model's key, with the whole
+    mapping as the value.
+    """
+
+    def __init__(self, problems: list[tuple[Path_, str, Any]]) -> None:
+        self.problems = problems
+        super().__init__("; ".join(f"{_dotted(path)}: {message}" for path, message, _ in problems))
 
 
 def _construct(node: yaml.Node, path: Path_, lines: dict[Path_, int], dupes: list[str],
@@ -100,6 +113,13 @@ def parse_model(text: str, model: type[M], source: str = "<string>") -> M:
     except ValidationError as exc:
         for err in exc.errors(include_url=False):
             loc = tuple(p for p in err["loc"] if not _is_union_tag(p))
+            cause = err.get("ctx", {}).get("error")
+            if isinstance(cause, KeyProblems):
+                for sub, message, value in cause.problems:
+                    key = (*loc, *sub)
+                    problems.append(f"{source}:{_line_of(key, lines)}: {_dotted(key)}: "
+                                    f"{message} (got {value!r})")
+                continue
             got = "" if err["type"] == "missing" else f" (got {err['input']!r})"
             msg = err["msg"]
             if err["type"] == "extra_forbidden":

@@ -14,7 +14,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
-from sim.configfile import ConfigError, StrictModel, load_model
+from sim.configfile import ConfigError, KeyProblems, StrictModel, load_model
 from sim.model import Chain, Element, ModelError, Structure, paper_structure
 
 __all__ = ["Model", "ModelFile", "load_model_file"]
@@ -40,8 +40,10 @@ class Groups(StrictModel):
 
     @model_validator(mode="after")
     def _one_damping(self) -> Groups:
-        if (self.c is None) == (self.xi_star is None):
+        if self.c is None and self.xi_star is None:
             raise ValueError("give exactly one of c and xi_star")
+        if self.c is not None and self.xi_star is not None:
+            raise KeyProblems([(("xi_star",), "give exactly one of c and xi_star", self.xi_star)])
         return self
 
     def c_bar(self) -> float:
@@ -82,19 +84,20 @@ class Physical(StrictModel):
     @model_validator(mode="after")
     def _indices(self) -> Physical:
         n = len(self.masses)
+        problems = []
         for key in ("k", "c"):
             if len(getattr(self, key)) != n:
-                raise ValueError(f"{key}: expected {n} values (one per mass), "
-                                 f"got {len(getattr(self, key))}")
+                problems.append(((key,), f"expected {n} values (one per mass)", getattr(self, key)))
         for key in ("driven", "contact"):
             value = getattr(self, key)
             if value is not None and value > n:
-                raise ValueError(f"{key}: expected a mass index in 1..{n}, got {value}")
+                problems.append(((key,), f"expected a mass index in 1..{n}", value))
         for i, e in enumerate(self.extra_elements):
-            for end in e.between:
-                if end != "ground" and end > n:
-                    raise ValueError(f"extra_elements[{i + 1}].between: expected mass indices "
-                                     f"in 1..{n} or ground, got {end}")
+            if any(end != "ground" and end > n for end in e.between):
+                problems.append((("extra_elements", i, "between"),
+                                 f"expected mass indices in 1..{n} or ground", list(e.between)))
+        if problems:
+            raise KeyProblems(problems)
         return self
 
 
