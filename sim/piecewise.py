@@ -39,11 +39,17 @@ from numpy.typing import NDArray
 
 from sim.model import Chain, ModelError
 
-__all__ = ["LinearSystem", "Period", "Phase", "PhaseSystems", "initial_mode", "propagate"]
+__all__ = ["EventLimitError", "LinearSystem", "Period", "Phase", "PhaseSystems", "initial_mode",
+           "propagate"]
 
 TWO_PI = 2.0 * math.pi
 _POINTS_PER_OSCILLATION = 24  # grid points per period of the fastest eigenvalue (and per 2 pi)
 _MAX_DEFECT = 1e10  # condition number of the eigenvectors beyond which a phase is rejected
+_MAX_EVENTS = 10000  # events in one call of `propagate` before it gives up (chattering)
+
+
+class EventLimitError(ValueError):
+    """More than 10000 stick/slip events in one period at this (rho, beta)."""
 
 
 def _state_matrix(mass: NDArray[np.float64], stiffness: NDArray[np.float64],
@@ -208,16 +214,31 @@ class Phase:
 
 @dataclass(frozen=True)
 class Period:
-    """One forcing period from `start` to `start + 2 pi`: its phases, end state and monodromy."""
+    """The motion from `start` to `end` (a period, or half of one): its phases, the end state
+    and the monodromy matrix d z(end) / d z(start)."""
 
     start: float
+    end: float
     phases: tuple[Phase, ...]
     end_state: NDArray[np.float64]
     monodromy: NDArray[np.float64] | None
 
+    def completed(self) -> Period:
+        """The full period from a half period of a symmetric orbit, z(tau + pi) = -z(tau): the
+        second half mirrors the first (each phase with opposite mode, modal coordinates and
+        load). Eq. (3) is invariant under x(tau) -> -x(tau + pi), since sgn is odd."""
+        mirrored = [Phase(-ph.mode, ph.start + math.pi, ph.end + math.pi, -ph.q, -ph.p)
+                    for ph in self.phases]
+        phases = list(self.phases)
+        if phases[-1].mode != 0 and phases[-1].mode == mirrored[0].mode:  # across the half mark
+            last = phases.pop()
+            mirrored[0] = Phase(last.mode, last.start, mirrored[0].end, last.q, last.p)
+        return Period(self.start, self.start + TWO_PI, (*phases, *mirrored), -self.end_state,
+                      None)
+
     def stops(self) -> int:
         """Velocity zeros of m_j: slip phases that end in an event (not at the period end)."""
-        return sum(1 for ph in self.phases if ph.mode != 0 and ph.end < self.start + TWO_PI)
+        return sum(1 for ph in self.phases if ph.mode != 0 and ph.end < self.end)
 
     def stuck_time(self) -> float:
         """Total duration (in tau) of the stick phases."""
@@ -422,10 +443,11 @@ def _saltation(f_before: NDArray[np.float64], f_after: NDArray[np.float64],
 
 
 def propagate(systems: PhaseSystems, beta: float, start: float, z0: NDArray[np.float64],
-              *, jacobian: bool = False) -> Period:
-    """Integrate one period exactly from the state `z0` at `start`; optionally its monodromy."""
+              *, duration: float = TWO_PI, jacobian: bool = False) -> Period:
+    """Integrate exactly from the state `z0` at `start` over `duration` (<= 2 pi: the event
+    grids cover one period); optionally with the monodromy matrix."""
     n, j, level = systems.n, systems.j, systems.mu * beta
-    end = start + TWO_PI
+    end = start + duration
     tau, z = start, np.array(z0, dtype=float)
     mode = initial_mode(systems, beta, tau, z)
     if mode == 0:
@@ -435,6 +457,10 @@ def propagate(systems: PhaseSystems, beta: float, start: float, z0: NDArray[np.f
     grad_v = np.zeros(2 * n)
     grad_v[n + j] = 1.0
     while True:
+        if len(phases) > _MAX_EVENTS:
+            raise EventLimitError(f"rho, beta: expected fewer than {_MAX_EVENTS} stick/slip "
+                                  f"events per period, got more at rho = {systems.rho!r}, "
+                                  f"beta = {beta!r}")
         if mode:
             p = beta * mode
             q = systems.slip.modal(tau, z, p)
@@ -445,7 +471,7 @@ def propagate(systems: PhaseSystems, beta: float, start: float, z0: NDArray[np.f
             if monodromy is not None:
                 monodromy = systems.slip.transition(t_end - tau) @ monodromy
             if stop is None:
-                return Period(start, tuple(phases), new_z, monodromy)
+                return Period(start, end, tuple(phases), new_z, monodromy)
             new_z[n + j] = 0.0
             hold = systems.hold(stop, new_z)
             new_mode = 0 if abs(hold) <= level else (1 if hold > 0 else -1)
@@ -466,7 +492,7 @@ def propagate(systems: PhaseSystems, beta: float, start: float, z0: NDArray[np.f
             if monodromy is not None:
                 monodromy = systems.stick_transition(t_end - tau) @ monodromy
             if release is None:
-                return Period(start, tuple(phases), new_z, monodromy)
+                return Period(start, end, tuple(phases), new_z, monodromy)
             hold = systems.hold(release, new_z)
             new_mode = 1 if hold > 0 else -1
             if monodromy is not None:

@@ -41,7 +41,8 @@ from sim.piecewise import TWO_PI, Period, PhaseSystems, propagate
 __all__ = ["SteadyState", "steady_state"]
 
 _MARCH_PERIODS = 5000  # periods of time marching before a point is given up
-_REPEATS = 3  # identical stick/slip patterns in a row before Newton is tried on a march
+_MIN_DAMPING = 0.2  # Newton gives up (and marching takes over) below this step fraction
+_REPEATS = 2  # identical stick/slip patterns in a row before Newton is tried on a march
 _MIN_STICK = 1e-9  # stick intervals shorter than this (in tau) are not counted
 
 
@@ -117,37 +118,51 @@ def _linear(chain: Chain, rho: float, beta: float, samples: int) -> SteadyState:
 
 
 class _Solver:
-    """Newton shooting and time marching for one (rho, beta)."""
+    """Newton shooting and time marching for one (rho, beta).
 
-    def __init__(self, systems: PhaseSystems, beta: float, tol: float, max_iter: int) -> None:
+    With `half` (mu = 1, where the orbit is unique and hence symmetric, z(tau + pi) = -z(tau))
+    the map is G(z) = -z(tau_s + pi), half a period; otherwise the period map P.
+    """
+
+    def __init__(self, systems: PhaseSystems, beta: float, tol: float, max_iter: int,
+                 half: bool) -> None:
         self.systems, self.beta, self.tol, self.max_iter = systems, beta, tol, max_iter
+        self.half = half
         self.level = systems.mu * beta
         self.evaluations = 0
 
-    def period(self, section: float, z: NDArray[np.float64], jacobian: bool = False) -> Period:
+    def map(self, section: float, z: NDArray[np.float64], jacobian: bool = False
+            ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None, Period]:
+        """The image of z, its Jacobian (or None) and the full period it belongs to."""
         self.evaluations += 1
-        return propagate(self.systems, self.beta, section, z, jacobian=jacobian)
+        if not self.half:
+            period = propagate(self.systems, self.beta, section, z, jacobian=jacobian)
+            return period.end_state, period.monodromy, period
+        half = propagate(self.systems, self.beta, section, z, duration=math.pi,
+                         jacobian=jacobian)
+        jac = None if half.monodromy is None else -half.monodromy
+        return -half.end_state, jac, half.completed()
 
     @staticmethod
-    def residual(period: Period, z: NDArray[np.float64]) -> float:
-        return float(np.abs(period.end_state - z).max() / max(np.abs(z).max(), 1e-300))
+    def residual(image: NDArray[np.float64], z: NDArray[np.float64]) -> float:
+        return float(np.abs(image - z).max() / max(np.abs(z).max(), 1e-300))
 
     def reseat(self, period: Period) -> tuple[float, NDArray[np.float64]] | None:
         """A better section (tau_s, z) in the middle of the longest slip phase, or None if the
-        current one sits well inside its slip phase already."""
+        current one sits well inside a slip phase at least half as long as the longest."""
         phases = period.phases
+        first, last = phases[0], phases[-1]
+        wrap = len(phases) > 1 and first.mode != 0 and first.mode == last.mode
         spans = [(ph.start, ph.end) for ph in phases if ph.mode]
         if not spans:
             return None
-        first, last = phases[0], phases[-1]
-        wrap = len(phases) > 1 and first.mode != 0 and first.mode == last.mode
         if wrap:  # the slip phase through the section: [last.start, first.end + 2 pi]
             spans = spans[1:-1] + [(last.start, first.end + TWO_PI)]
         a, b = max(spans, key=lambda span: span[1] - span[0])
         if first.mode:
             current = (last.start, first.end + TWO_PI) if wrap else (first.start, first.end)
-            length = current[1] - current[0]
             centre = period.start + TWO_PI if wrap else period.start
+            length = current[1] - current[0]
             inside = min(centre - current[0], current[1] - centre) > 0.2 * length
             if inside and length >= 0.5 * (b - a):
                 return None
@@ -157,18 +172,18 @@ class _Solver:
 
     def newton(self, section: float, z: NDArray[np.float64]
                ) -> tuple[bool, float, NDArray[np.float64], Period, float]:
-        """Damped Newton on P(z) - z; returns (converged, section, z, period, residual)."""
+        """Damped Newton on G(z) - z; returns (converged, section, z, period, residual)."""
         eye = np.eye(z.size)
-        best = math.inf
-        step = np.zeros_like(z)
-        base = z
-        damping = 1.0
-        period = self.period(section, z, jacobian=True)
-        residual = self.residual(period, z)
+        best, damping = math.inf, 1.0
+        base, step = z, np.zeros_like(z)
+        image, jac, period = self.map(section, z, jacobian=True)
+        residual = self.residual(image, z)
         for _ in range(self.max_iter):
             if residual <= self.tol:
                 return True, section, z, period, residual
-            if residual > 0.9 * best and damping > 1e-3:  # no progress: halve the last step
+            if residual > 0.9 * best:  # no progress: halve the last step
+                if damping < _MIN_DAMPING:
+                    break
                 damping *= 0.5
                 z = base + damping * step
             else:
@@ -176,51 +191,49 @@ class _Solver:
                 if moved is not None:
                     section, z = moved
                     best = math.inf
-                    period = self.period(section, z, jacobian=True)
-                    residual = self.residual(period, z)
+                    image, jac, period = self.map(section, z, jacobian=True)
+                    residual = self.residual(image, z)
                     continue
-                assert period.monodromy is not None
+                assert jac is not None
                 try:
-                    step = np.linalg.solve(period.monodromy - eye, z - period.end_state)
+                    step = np.linalg.solve(jac - eye, z - image)
                 except np.linalg.LinAlgError:
                     break
                 base, best, damping = z, residual, 1.0
                 z = z + step
-            period = self.period(section, z, jacobian=True)
-            residual = self.residual(period, z)
+            image, jac, period = self.map(section, z, jacobian=True)
+            residual = self.residual(image, z)
         return residual <= self.tol, section, z, period, residual
 
     def stuck_for_good(self, period: Period) -> bool:
-        """Whether a period that ends stuck stays stuck for ever: the holding force's bound
+        """Whether a motion that ends stuck stays stuck for ever: the holding force's bound
         |transient| + |harmonic| + |static preload| is within mu beta."""
         last = period.phases[-1]
-        if last.mode != 0 or np.any(self.systems.stick.eigenvalues.real > 0):
-            return False
         s = self.systems
+        if last.mode != 0 or np.any(s.stick.eigenvalues.real > 0):
+            return False
         q = last.q * np.exp(s.stick.eigenvalues * (last.end - last.start))
-        bound = (np.abs(s.hold_modal * q).sum() + abs(s.hold_harmonic)
-                 + abs(s.hold_static * last.p))
-        return bound <= self.level
+        bound = np.abs(s.hold_modal * q).sum() + abs(s.hold_harmonic) + abs(s.hold_static * last.p)
+        return bool(bound <= self.level)
 
     def march(self, section: float, z: NDArray[np.float64]
               ) -> tuple[str, float, NDArray[np.float64], Period | None, float]:
-        """Iterate P from (section, z) until it converges, sticks for good, or its stick/slip
-        pattern repeats and Newton polishes it. Returns (outcome, section, z, period,
-        residual) with outcome "newton", "iteration", "stuck" or "failed"."""
+        """Iterate the map from (section, z) until it converges, sticks for good, or its
+        stick/slip pattern repeats and Newton polishes it. Returns (outcome, section, z,
+        period, residual), outcome "newton", "iteration", "stuck" or "failed"."""
         pattern: tuple[int, ...] = ()
         repeats = 0
         residual = math.inf
         for count in range(_MARCH_PERIODS):
-            period = self.period(section, z)
-            residual = self.residual(period, z)
+            image, _, period = self.map(section, z)
+            residual = self.residual(image, z)
             if residual <= self.tol:
                 return "iteration", section, z, period, residual
-            if period.phases[-1].mode == 0 and self.stuck_for_good(period):
-                return "stuck", section, period.end_state, period, residual
+            if self.stuck_for_good(period):
+                return "stuck", section, image, period, residual
             modes = tuple(ph.mode for ph in period.phases)
             repeats = repeats + 1 if modes == pattern else 0
-            pattern = modes
-            z = period.end_state
+            pattern, z = modes, image
             if repeats >= _REPEATS and any(modes) and (count < 50 or count % 50 == 0):
                 done, s_new, z_new, p_new, r_new = self.newton(section, z)
                 if done:
@@ -310,7 +323,7 @@ def steady_state(chain: Chain, rho: float, beta: float, *, guess: SteadyState | 
         return _linear(chain, rho, beta, int(samples))
     samples = int(samples)
     systems = PhaseSystems(chain, rho)
-    solver = _Solver(systems, beta, tol, int(max_iter))
+    solver = _Solver(systems, beta, tol, int(max_iter), half=chain.mu == 1.0)
     j, n = systems.j, systems.n
     guess_stuck = guess is not None and guess.regime == "stuck"
     if guess is not None and guess_stuck:
@@ -341,6 +354,6 @@ def _finish_march(solver: _Solver, start: tuple[float, NDArray[np.float64]],
         return _stuck(solver.systems, solver.beta, float(z[solver.systems.j]), samples,
                       solver.evaluations)
     if period is None:
-        period = solver.period(section, z)
+        period = solver.map(section, z)[2]
     return _result(solver, section, z, period, residual, outcome != "failed",
                    outcome if outcome != "failed" else "iteration", samples)
