@@ -41,6 +41,7 @@ __all__ = [
     "paper_beta_lim",
     "paper_breakaway",
     "regime_map",
+    "rho_grid",
     "stuck_frf",
     "stuck_possible",
 ]
@@ -93,7 +94,7 @@ def modes(chain: Chain) -> Modes:
     return Modes(frequencies, damping_ratios, shapes)
 
 
-def _rho_grid(rho: ArrayLike) -> NDArray[np.float64]:
+def rho_grid(rho: ArrayLike) -> NDArray[np.float64]:
     """`rho` as a 1-D array of finite values >= 0; `ModelError` names `rho` otherwise."""
     grid = np.atleast_1d(np.asarray(rho, dtype=float))
     if grid.ndim != 1 or grid.size == 0:
@@ -116,7 +117,7 @@ def frf(chain: Chain, rho: ArrayLike) -> NDArray[np.complex128]:
 
     The contact is ignored (beta = 0). Units: xbar = x k / Q0 per unit force on the driven DOF.
     """
-    grid = _rho_grid(rho)
+    grid = rho_grid(rho)
     force = np.zeros((grid.size, chain.n, 1), dtype=complex)
     force[:, chain.driven] = 1.0
     return np.linalg.solve(_dynamic_stiffness(chain, grid), force)[..., 0]
@@ -133,7 +134,7 @@ def stuck_frf(chain: Chain, rho: ArrayLike) -> NDArray[np.complex128]:
 
     When the contact is on the driven mass (j == d) nothing else is forced: all zeros.
     """
-    grid = _rho_grid(rho)
+    grid = rho_grid(rho)
     j = _contact(chain)
     out = np.zeros((grid.size, chain.n), dtype=complex)
     if j != chain.driven:
@@ -149,7 +150,7 @@ def holding_force(chain: Chain, rho: ArrayLike) -> NDArray[np.complex128]:
     sticks, so the contact can stick iff |H| <= mu * beta. For configuration 1 of the paper
     (j = 1, d = 2): H = -(1 + 2 i xi* rho) X2*, of which Eq. (13) keeps only the spring part.
     """
-    grid = _rho_grid(rho)
+    grid = rho_grid(rho)
     j = _contact(chain)
     x_stuck = stuck_frf(chain, grid)
     row = _dynamic_stiffness(chain, grid)[:, j, :]
@@ -278,7 +279,7 @@ class RegimeMap:
 
 def regime_map(chain: Chain, rho: ArrayLike, beta: ArrayLike) -> RegimeMap:
     """The regime map on the grid rho x beta (friction ratios beta >= 0)."""
-    rho_grid = _rho_grid(rho)
+    rhos = rho_grid(rho)
     betas = np.atleast_1d(np.asarray(beta, dtype=float))
     if betas.ndim != 1 or betas.size == 0:
         raise ModelError(f"beta: expected a non-empty 1-D list of friction ratios, "
@@ -287,7 +288,7 @@ def regime_map(chain: Chain, rho: ArrayLike, beta: ArrayLike) -> RegimeMap:
         _check_beta(b)
     magnitude, grid, values = _holding_profile(chain)
     levels = chain.mu * betas
-    stuck = magnitude(rho_grid)[None, :] <= levels[:, None]
+    stuck = magnitude(rhos)[None, :] <= levels[:, None]
     breakaway = [level_crossings(magnitude, grid, values, level) if level > 0 else np.zeros(0)
                  for level in levels]
-    return RegimeMap(rho_grid, betas, stuck, breakaway, float(values.max()) / chain.mu)
+    return RegimeMap(rhos, betas, stuck, breakaway, float(values.max()) / chain.mu)
