@@ -116,17 +116,45 @@ def frf(chain: Chain, rho: ArrayLike) -> NDArray[np.complex128]:
     """Frictionless complex transmissibility X(rho) = D(rho)^-1 e_d, shape (len(rho), n).
 
     The contact is ignored (beta = 0). Units: xbar = x k / Q0 per unit force on the driven DOF.
+    NaN where D(rho) is singular (exactly at a resonance of an undamped mode).
     """
     grid = rho_grid(rho)
-    force = np.zeros((grid.size, chain.n, 1), dtype=complex)
-    force[:, chain.driven] = 1.0
-    return np.linalg.solve(_dynamic_stiffness(chain, grid), force)[..., 0]
+    force = np.zeros((chain.n, 1), dtype=complex)
+    force[chain.driven] = 1.0
+    dynamic = _dynamic_stiffness(chain, grid)
+    try:
+        return np.linalg.solve(dynamic, np.broadcast_to(force, (grid.size, chain.n, 1)))[..., 0]
+    except np.linalg.LinAlgError:
+        out = np.full((grid.size, chain.n), np.nan, dtype=complex)
+        for i, d in enumerate(dynamic):
+            try:
+                out[i] = np.linalg.solve(d, force)[:, 0]
+            except np.linalg.LinAlgError:
+                pass  # singular: stays NaN
+        return out
 
 
-def _contact(chain: Chain) -> int:
+def _stuck_chain(chain: Chain) -> Chain | None:
+    """`chain.stuck()`, or None when the contact is on the driven mass (then nothing moves)."""
     if chain.contact is None:
         raise ModelError("contact: expected a contact DOF for a fully-stuck system, got None")
-    return chain.contact
+    return None if chain.contact == chain.driven else chain.stuck()
+
+
+def _stuck_response(chain: Chain, stuck: Chain | None,
+                    grid: NDArray[np.float64]) -> NDArray[np.complex128]:
+    out = np.zeros((grid.size, chain.n), dtype=complex)
+    if stuck is not None:
+        out[:, chain.free_dofs_when_stuck()] = frf(stuck, grid)
+    return out
+
+
+def _holding(chain: Chain, stuck: Chain | None,
+             grid: NDArray[np.float64]) -> NDArray[np.complex128]:
+    j = chain.contact
+    row = _dynamic_stiffness(chain, grid)[:, j, :]
+    x_stuck = _stuck_response(chain, stuck, grid)
+    return np.einsum("rk,rk->r", row, x_stuck) - (1.0 if stuck is None else 0.0)
 
 
 def stuck_frf(chain: Chain, rho: ArrayLike) -> NDArray[np.complex128]:
@@ -135,11 +163,7 @@ def stuck_frf(chain: Chain, rho: ArrayLike) -> NDArray[np.complex128]:
     When the contact is on the driven mass (j == d) nothing else is forced: all zeros.
     """
     grid = rho_grid(rho)
-    j = _contact(chain)
-    out = np.zeros((grid.size, chain.n), dtype=complex)
-    if j != chain.driven:
-        out[:, chain.free_dofs_when_stuck()] = frf(chain.stuck(), grid)
-    return out
+    return _stuck_response(chain, _stuck_chain(chain), grid)
 
 
 def holding_force(chain: Chain, rho: ArrayLike) -> NDArray[np.complex128]:
@@ -151,10 +175,7 @@ def holding_force(chain: Chain, rho: ArrayLike) -> NDArray[np.complex128]:
     (j = 1, d = 2): H = -(1 + 2 i xi* rho) X2*, of which Eq. (13) keeps only the spring part.
     """
     grid = rho_grid(rho)
-    j = _contact(chain)
-    x_stuck = stuck_frf(chain, grid)
-    row = _dynamic_stiffness(chain, grid)[:, j, :]
-    return np.einsum("rk,rk->r", row, x_stuck) - (1.0 if j == chain.driven else 0.0)
+    return _holding(chain, _stuck_chain(chain), grid)
 
 
 def _check_beta(beta: float) -> float:
@@ -170,19 +191,18 @@ def _holding_profile(chain: Chain) -> tuple[Magnitude, NDArray[np.float64], NDAr
     near a zero of H, |H| is V-shaped over a wide range, so the dip shows on the grid as a local
     minimum and `refine_extrema` locates it like every peak.
     """
-    j = _contact(chain)
-    if j == chain.driven:
-        poles = np.zeros(0, dtype=complex)
-    else:
-        stuck = chain.stuck()
-        poles = quadratic_eigenvalues(stuck.mass, stuck.damping, stuck.stiffness)
+    stuck = _stuck_chain(chain)
+    poles = (np.zeros(0, dtype=complex) if stuck is None
+             else quadratic_eigenvalues(stuck.mass, stuck.damping, stuck.stiffness))
     scale = max(1.0, float(np.abs(poles).max(initial=0.0)))
 
     def magnitude(r: NDArray[np.float64]) -> NDArray[np.float64]:
-        return np.abs(holding_force(chain, r))
+        return np.abs(_holding(chain, stuck, r))
 
     grid = feature_grid(poles, scale)
-    return magnitude, *refine_extrema(magnitude, grid, magnitude(grid))
+    values = magnitude(grid)
+    finite = np.isfinite(values)  # a grid point exactly on an undamped pole
+    return magnitude, *refine_extrema(magnitude, grid[finite], values[finite])
 
 
 def breakaway_frequencies(chain: Chain, beta: float) -> NDArray[np.float64]:
@@ -212,7 +232,8 @@ def stuck_possible(chain: Chain, rho: ArrayLike, beta: float) -> NDArray[np.bool
 def beta_lim(chain: Chain) -> float:
     """max over rho of |H(rho)| / mu: for beta above it the contact sticks at every frequency.
 
-    Infinite when the stuck system has an undamped mode (its peak of |H| is unbounded).
+    When the stuck system has an undamped mode the peak is unbounded; the value is then only the
+    largest |H| / mu met on the search grid near that pole (a large lower bound).
     """
     _, _, values = _holding_profile(chain)
     return float(values.max()) / chain.mu

@@ -383,6 +383,18 @@ def test_contact_on_the_driven_mass_den_hartog() -> None:
     assert not stuck_possible(chain, rho, 0.6).any()
 
 
+def test_undamped_stuck_system() -> None:
+    """xi* = 0: |H| = 1 / |1 - rho^2| has an unbounded peak at rho = 1 (a grid point of the
+    search); breakaway at rho^2 = 1 -/+ 1/beta; the FRF is NaN exactly on the resonance."""
+    chain = Chain.from_structure(paper_structure(lam=4, gamma=5, alpha=0, c=0), driven=1,
+                                 contact=0)
+    assert_allclose(breakaway_frequencies(chain, 3.0), np.sqrt([1 - 1 / 3, 1 + 1 / 3]),
+                    rtol=1e-12)
+    assert beta_lim(chain) > 1e6
+    assert np.isnan(stuck_frf(chain, [0.5, 1.0])[1, 1])
+    assert_allclose(stuck_frf(chain, [0.5])[0], [0, 1 / 0.75], rtol=1e-14)
+
+
 def test_beta_zero_never_sticks() -> None:
     assert breakaway_frequencies(fig2(), 0.0).size == 0
     assert not stuck_possible(fig2(), np.linspace(0.1, 3, 30), 0.0).any()
