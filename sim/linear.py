@@ -55,6 +55,10 @@ class Modes:
     -Re(s)/|s| of the damped eigenvalue s matched to each mode (0 for a rigid-body mode, 1 for an
     overdamped mode, whose eigenvalues are real); `shapes`: (n, n_modes) undamped shapes with
     phi.T M phi = I, each signed so that its first non-negligible component is positive.
+
+    For the paper's 2-DOF chain (delta = 0) omega_r = rho Omegabar_r of Eq. (9), and the shapes are
+    Eq. (A.1) without its 1/rho: phi_r = [1, p_r] / sqrt(gamma + p_r^2), p_r = 1 / (1 - omega_r^2)
+    (Eq. A.2). The paper's 1/rho is right for its M of Eq. (4), which carries rho^2; ours does not.
     """
 
     frequencies: NDArray[np.float64]
