@@ -1,0 +1,115 @@
+"""Sinks of a run (the recorder, the live view) and the thread that feeds each one from the ring.
+
+A sink is told `begin(start)` before the first cycle (on the caller's thread), gets the rows in
+blocks with `consume(rows)` and `flush()` about once a second (on its own `SinkThread`), and
+`end(result)` after the last row (on the caller's thread, also after its own failure, so that it
+can close its file). An exception in `consume` or `flush` ends the run: the thread closes its ring
+reader (the loop no longer waits for it), stores the error and asks the loop to stop.
+
+In real time, every block of work waits for a window in which the loop sleeps (`Pacer.window`):
+the sink then holds the interpreter only while the loop does not need it.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Protocol
+
+import numpy as np
+
+from rig.ring import RingReader
+from rig.timing import other_cpus
+
+if TYPE_CHECKING:
+    from rig.loop import RunResult, StartRecord
+    from rig.timing import Pacer, VirtualPacer
+
+__all__ = ["Sink", "SinkThread", "describe_error"]
+
+BLOCK_S = 0.1        # a sink takes the rows about every 100 ms
+FLUSH_S = 0.8        # and flushes about every 0.8 s: a killed writer loses < 1 s
+
+
+class Sink(Protocol):
+    """What the loop feeds; `lossless` sinks hold the loop back, lossy ones miss rows."""
+
+    name: str
+    lossless: bool
+
+    def begin(self, start: StartRecord) -> None:
+        """Before the first cycle: open files, write the start record."""
+        ...
+
+    def consume(self, rows: np.ndarray) -> None:
+        """A block of rows (rows x channels of `rig.channels`), oldest first."""
+        ...
+
+    def flush(self) -> None:
+        """Make what was consumed durable (or visible)."""
+        ...
+
+    def end(self, result: RunResult) -> None:
+        """After the last row (or after this sink failed): write the stop record, close."""
+        ...
+
+
+def describe_error(exc: BaseException) -> str:
+    """`Type: first line of the message`, for a stop reason."""
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
+
+
+class SinkThread(threading.Thread):
+    """Feeds one sink from its ring reader until `finish()`, then drains the rest and flushes."""
+
+    def __init__(self, sink: Sink, reader: RingReader, pacer: Pacer | VirtualPacer,
+                 on_failure: Callable[[str], None], *, max_block_rows: int,
+                 window_budget_ns: int, avoid_cpu: int | None) -> None:
+        super().__init__(name=f"rig-sink-{sink.name}", daemon=True)
+        self.sink = sink
+        self.reader = reader
+        self.error: str | None = None
+        self._pacer = pacer
+        self._on_failure = on_failure
+        self._max_block_rows = max_block_rows
+        self._budget_ns = window_budget_ns
+        self._avoid_cpu = avoid_cpu
+        self._final = False
+        self._next_flush = 0.0
+
+    def finish(self) -> None:
+        """The loop has ended: drain what is left, flush, and return."""
+        self._final = True
+        self.reader.wanted.set()
+
+    def run(self) -> None:
+        """Take blocks every BLOCK_S (sooner when called), flush every FLUSH_S, in the loop's
+        idle windows."""
+        other_cpus(self._avoid_cpu)
+        self._next_flush = time.monotonic() + FLUSH_S
+        try:
+            while True:
+                self.reader.wanted.wait(BLOCK_S)  # set early by finish() or a waiting writer
+                self.reader.wanted.clear()
+                final = self._final
+                while self.reader.available():
+                    self._pacer.window(self._budget_ns)
+                    self.sink.consume(self.reader.read(self._max_block_rows))
+                    self._flush(due_only=True)
+                self._flush(due_only=not final)
+                if final:
+                    return
+        except Exception as exc:  # any failure of a sink ends the run, with its reason
+            self.error = describe_error(exc)
+            self.reader.close()
+            self._on_failure(f"{self.sink.name} failed: {self.error}")
+
+    def _flush(self, *, due_only: bool) -> None:
+        """Flush the sink (in a window) if a flush is due, or now if not `due_only`."""
+        if due_only and time.monotonic() < self._next_flush:
+            return
+        self._pacer.window(self._budget_ns)
+        self.sink.flush()
+        self._next_flush = time.monotonic() + FLUSH_S
