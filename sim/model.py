@@ -1,12 +1,12 @@
-"""The paper's model: chains of masses, springs and viscous dampers with at most one Coulomb contact.
+"""The paper's model: chains of masses, springs, viscous dampers and at most one Coulomb contact.
 
 Two layers:
 
-- `Structure`: masses and spring-damper `Element`s between two masses or a mass and the ground, in any
-  consistent units (SI for the rig plant, the paper's m = k = 1 for its groups). Damage is an operation
-  on a structure: `detach` (a member becomes its own DOF, Fig. 4) and `scale_element` (a damper loses
-  capacity, Fig. 5).
-- `Chain`: a structure normalized by a reference mass m and stiffness k (the paper's m and k), with a
+- `Structure`: masses and spring-damper `Element`s between two masses or a mass and the ground, in
+  any consistent units (SI for the rig plant, the paper's m = k = 1 for its groups). Damage is an
+  operation on a structure: `detach` (a member becomes its own DOF, Fig. 4) and `scale_element`
+  (a damper loses capacity, Fig. 5).
+- `Chain`: a structure normalized by a reference mass m and stiffness k (the paper's m, k), with a
   driven DOF d, at most one contact DOF j and the static/kinetic ratio mu. With tau = omega t,
   rho = omega / sqrt(k/m) and xbar = x k / Q0, its equation of motion is the paper's Eq. (3)
 
@@ -16,9 +16,9 @@ Two layers:
   Eq. 6), beta = F0 / Q0, and f = sgn(xbar'_j) while m_j slides, f in [-mu, mu] while it sticks.
 
 The paper's 2-DOF groups (Fig. 1b, Eqs. 4-6, 18-20): masses [gamma, 1 (+ delta while safe)], element
-1 = (lambda, alpha c) to the ground, element 2 = (1, c) between the masses; in the connectivity damage
-the part delta of mass 2 becomes DOF 3, attached to mass 2 by (nu, eta c). Indices are 0-based in code
-and 1-based in configuration files and in the paper.
+1 = (lambda, alpha c) to the ground, element 2 = (1, c) between the masses; in the connectivity
+damage the part delta of mass 2 becomes DOF 3, attached to mass 2 by (nu, eta c). Indices are
+0-based in code and 1-based in configuration files and in the paper.
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ def _require(ok: bool, name: str, expected: str, actual: object) -> None:
 
 @dataclass(frozen=True)
 class Element:
-    """Spring `k` and viscous damper `c` in parallel between mass `a` and mass `b` (None: ground)."""
+    """Spring `k` and viscous damper `c` in parallel between masses `a` and `b` (None: ground)."""
 
     a: int
     b: int | None
@@ -180,7 +180,7 @@ class Chain:
     def from_structure(cls, structure: Structure, *, driven: int, contact: int | None = None,
                        mu: float = 1.0, reference_mass: float = 1.0,
                        reference_stiffness: float = 1.0) -> Chain:
-        """Normalize `structure` by the reference m and k (the paper's groups are relative to them)."""
+        """Normalize `structure` by the reference m and k (the paper's groups use them)."""
         _require(reference_mass > 0, "reference_mass", "a value > 0", reference_mass)
         _require(reference_stiffness > 0, "reference_stiffness", "a value > 0", reference_stiffness)
         mass, stiffness, damping = structure.matrices()
@@ -198,7 +198,8 @@ class Chain:
         The driven DOF keeps its meaning; raises `ModelError` if the driven mass is the contact mass
         (then nothing moves while it sticks).
         """
-        _require(self.contact is not None, "contact", "a contact DOF for a fully-stuck system", None)
+        _require(self.contact is not None, "contact", "a contact DOF for a fully-stuck system",
+                 None)
         _require(self.contact != self.driven, "contact",
                  "a contact DOF other than the driven DOF for a fully-stuck FRF", self.contact + 1)
         keep = self.free_dofs_when_stuck()

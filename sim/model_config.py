@@ -1,7 +1,8 @@
 """Model files (`configs/paper/*.yaml`): the paper's groups or physical values -> a `Model`.
 
-A model file has either `groups` (the paper's non-dimensional groups) or `physical` (masses, springs,
-dampers in any consistent units, plus the reference m and k of the groups), and optionally `damage`.
+A model file has either `groups` (the paper's non-dimensional groups) or `physical` (masses,
+springs, dampers in any consistent units, plus the reference m and k of the groups), and optionally
+`damage`.
 Indices are 1-based, as in the paper. See `docs/model-files.md` for every key.
 """
 
@@ -75,7 +76,7 @@ class Physical(StrictModel):
     masses: list[Positive] = Field(min_length=1)
     k: list[NonNegative]
     c: list[NonNegative]
-    extra_elements: list[ExtraElement] = []
+    extra_elements: tuple[ExtraElement, ...] = ()
     contact: Index | None = None
     driven: Index
     mu: Mu = 1.0
@@ -140,7 +141,7 @@ class Damage(StrictModel):
     connectivity: Connectivity | None = None
     damping: Damping | None = None
     detach: Detach | None = None
-    scale: list[Scale] = []
+    scale: tuple[Scale, ...] = ()
 
 
 class ModelFile(StrictModel):

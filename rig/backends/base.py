@@ -1,10 +1,10 @@
 """The backend protocol: `open() -> BackendInfo`, `exchange(drive_v) -> Sample`, `close()`.
 
 Implemented by the in-process simulated rig (`rig.backends.sim`) and the EtherCAT master
-(`rig.backends.ethercat`) alike and chosen by the campaign's `rig.backend` field. `exchange` is called
-once per cycle from the loop thread: it writes the drive command, reads the inputs and returns them in
-SI units. It must not allocate per call beyond Python floats: it fills and returns the same `Sample`
-object every cycle (copy the fields out if you keep them).
+(`rig.backends.ethercat`) alike and chosen by the campaign's `rig.backend` field. `exchange` is
+called once per cycle from the loop thread: it writes the drive, reads the inputs and returns
+them in SI units. It must not allocate per call beyond Python floats: it fills and returns the same
+`Sample` object every cycle (copy the fields out if you keep them).
 """
 
 from __future__ import annotations
