@@ -1,0 +1,264 @@
+"""Running a campaign: scenarios x levels x repetitions, one `run_once` per run.
+
+The repetitions of one (scenario, level) run in order, because each can start from the drive profile
+learned by the ones before (kept in the campaign folder). Different (scenario, level) groups are
+independent: with the simulated rig in virtual time they run on worker processes, one per core.
+With real hardware everything runs in this process, in order, and the operator is asked to set the
+structure up before each scenario.
+
+Ctrl-C: the run in progress ramps its drive to zero and is recorded as aborted; no other run
+starts.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import queue
+import time
+import zlib
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from analysis.dataset import is_complete, read_run
+from rig.backends.base import Backend
+from rig.config import Campaign
+from rig.control import DriveProfile, control_quality
+from rig.excitation import Excitation
+from rig.loop import run_once
+from rig.manifest import CampaignFolder, PlannedRun, campaign_identity, plan_runs
+from rig.recorder import Recorder
+
+__all__ = ["RunSummary", "Selection", "run_campaign"]
+
+
+@dataclass(frozen=True)
+class Selection:
+    """Which part of the campaign to run (the CLI's filters); None means all."""
+
+    scenarios: Sequence[str] | None = None
+    levels_n: Sequence[float] | None = None
+    repetitions: int | None = None
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """What the operator sees of one finished run."""
+
+    run_id: str
+    status: str               # "complete" | "aborted: reason"
+    seconds: float            # wall time of the run
+    max_error_db: float       # control quality over the analysis band
+    rms_error_db: float
+    lateness_p99_s: float
+    bad_cycles: int
+
+
+def select_plan(campaign: Campaign, selection: Selection) -> list[PlannedRun]:
+    """The planned runs after the CLI's filters; a filter naming nothing known is an error."""
+    spec = campaign.spec
+    names = [s.name for s in spec.scenarios]
+    scenarios = list(selection.scenarios or names)
+    unknown = [s for s in scenarios if s not in names]
+    if unknown:
+        raise ValueError(f"--scenario: expected names from {names}, got {unknown}")
+    levels = list(spec.levels_n)
+    chosen = [float(q) for q in (selection.levels_n or levels)]
+    missing = [q for q in chosen if q not in levels]
+    if missing:
+        raise ValueError(f"--levels: expected levels of the campaign {levels} N, got {missing}")
+    reps = selection.repetitions or spec.repetitions
+    if reps < 1:
+        raise ValueError(f"--repetitions: expected >= 1, got {reps}")
+    return [r for r in plan_runs(names, levels, reps)
+            if r.scenario in scenarios and r.level_n in chosen]
+
+
+def run_seed(base_seed: int, run: PlannedRun) -> int:
+    """A reproducible seed per run: the same campaign seed and run give the same noise."""
+    return (base_seed * 1_000_003 + zlib.crc32(run.run_id.encode())) % 2**32
+
+
+def make_backend(campaign: Campaign, run: PlannedRun) -> Backend:
+    """The backend of `campaign.rig` for `run` (a fresh plant or bus session per run)."""
+    rig = campaign.spec.rig
+    if rig.backend == "sim":
+        from rig.backends.sim import SimBackend
+        from sim.plant import load_plant
+
+        assert rig.plant is not None
+        return SimBackend(load_plant(campaign.resolve(rig.plant)), run.scenario,
+                          run_seed(rig.seed, run))
+    from rig.backends.ethercat import EthercatBackend
+    from rig.bus_config import load_bus
+
+    assert rig.bus is not None
+    return EthercatBackend(load_bus(campaign.resolve(rig.bus)))
+
+
+def execute_run(campaign: Campaign, folder: CampaignFolder, run: PlannedRun, *,
+                realtime: bool) -> RunSummary:
+    """One run: backend, excitation (with the level's learned profile), recorder, loop; then the
+    control quality and the updated profile."""
+    spec = campaign.spec
+    folder.set_aside(run)
+    profile_path = folder.feedforward_path(run)
+    learning = spec.control.learning.enabled
+    profile = DriveProfile.load(profile_path) if learning and profile_path.exists() else None
+    backend = make_backend(campaign, run)
+    excitation = Excitation(spec.chirp, spec.control, run.level_n, _cycle_s(backend),
+                            feedforward=profile)
+    path = folder.run_path(run)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    recorder = Recorder(path, config_yaml=campaign.resolved_yaml(), metadata={
+        "campaign": spec.name, "run_id": run.run_id, "scenario": run.scenario,
+        "level_index": run.level_index, "level_n": run.level_n, "repetition": run.repetition,
+        "seed": run_seed(spec.rig.seed, run) if spec.rig.backend == "sim" else -1,
+        "friction_force_n": spec.friction_force_n or float("nan"),
+        "damaged": _truth(campaign, run.scenario), "feedforward": profile is not None})
+    t0 = time.monotonic()
+    result = run_once(backend, excitation, recorder, limits=spec.limits, realtime=realtime,
+                      ramp_s=spec.ramp_s)
+    seconds = time.monotonic() - t0
+    data = read_run(path)
+    band = (spec.analysis.band_hz[0], spec.chirp.f_stop_hz)
+    freq, amp, target = (data.column(c) for c in
+                         ("chirp_freq_hz", "force_amplitude_n", "target_force_n"))
+    quality = control_quality(freq, amp, target, band_hz=band)
+    if result.status == "complete" and learning:
+        profile_path.parent.mkdir(parents=True, exist_ok=True)
+        DriveProfile.learn(freq, data.column("drive_amplitude_v"), target,
+                           previous=profile).save(profile_path)
+    return RunSummary(run.run_id, result.end_status, seconds, quality.max_abs_db, quality.rms_db,
+                      result.lateness.p99_s, result.bad_cycles)
+
+
+def _truth(campaign: Campaign, scenario: str) -> str:
+    """The scenario's known damage state, for analysis ("true", "false", "unknown")."""
+    s = next(s for s in campaign.spec.scenarios if s.name == scenario)
+    return "unknown" if s.damaged is None else str(s.damaged).lower()
+
+
+def _cycle_s(backend: Backend) -> float:
+    """The backend's cycle period before it is opened (sim and EtherCAT know it from config)."""
+    return float(backend.cycle_s)  # type: ignore[attr-defined]
+
+
+# -- worker processes (virtual time, simulated rig) ------------------------------------------------
+
+_events: Any = None
+_stop: Any = None
+
+
+def _init_worker(events: Any, stop: Any) -> None:
+    global _events, _stop
+    _events, _stop = events, stop
+
+
+def _run_group(campaign_path: str, root: str, identity: str, runs: list[PlannedRun]) -> None:
+    """Worker: the repetitions of one (scenario, level) in order; stops at an abort or a stop."""
+    from rig.config import load_campaign
+
+    campaign = load_campaign(campaign_path)
+    folder = CampaignFolder(root, identity, is_complete)
+    for run in runs:
+        if _stop.is_set():
+            return
+        _events.put(("start", run.run_id))
+        summary = execute_run(campaign, folder, run, realtime=False)
+        _events.put(("end", summary))
+        if summary.status.startswith("aborted"):
+            if "interrupt" in summary.status:
+                _stop.set()
+            return
+
+
+def run_campaign(campaign: Campaign, *, out: Path | None, selection: Selection, resume: bool,
+                 realtime: bool, confirm: Callable[[str], bool],
+                 report: Callable[[str, object], None], workers: int | None = None
+                 ) -> list[RunSummary]:
+    """Run the selected part of `campaign` into its folder; returns one summary per finished run.
+
+    `confirm(instruction)` asks the operator to set a scenario up (real hardware only; False stops);
+    `report(kind, payload)` receives progress: ("plan", list of runs to do), ("start", run_id),
+    ("end", RunSummary).
+    """
+    root = out or campaign.output
+    identity = campaign_identity(campaign.spec.name, campaign.text)
+    folder = CampaignFolder(root, identity, is_complete)
+    plan = plan_runs([s.name for s in campaign.spec.scenarios], campaign.spec.levels_n,
+                     max(campaign.spec.repetitions, selection.repetitions or 0))
+    todo = [r for r in folder.prepare(plan, campaign.resolved_yaml(), resume=resume)
+            if r in set(select_plan(campaign, selection))]
+    report("plan", todo)
+    simulated = campaign.spec.rig.backend == "sim"
+    if simulated and not realtime and (workers or os.cpu_count() or 1) > 1 and len(todo) > 1:
+        summaries = _run_parallel(campaign, folder, todo, report, workers or os.cpu_count() or 2)
+    else:
+        summaries = _run_serial(campaign, folder, todo, realtime, simulated, confirm, report)
+    folder.write_manifest(plan)
+    return summaries
+
+
+def _run_serial(campaign: Campaign, folder: CampaignFolder, todo: list[PlannedRun],
+                realtime: bool, simulated: bool, confirm: Callable[[str], bool],
+                report: Callable[[str, object], None]) -> list[RunSummary]:
+    summaries: list[RunSummary] = []
+    scenario = None
+    for run in todo:
+        if run.scenario != scenario and not simulated:
+            spec = next(s for s in campaign.spec.scenarios if s.name == run.scenario)
+            if not confirm(spec.instruction or f"Set the structure up for '{run.scenario}'."):
+                break
+        scenario = run.scenario
+        report("start", run.run_id)
+        summary = execute_run(campaign, folder, run, realtime=realtime)
+        summaries.append(summary)
+        report("end", summary)
+        if "interrupt" in summary.status:
+            break
+    return summaries
+
+
+def _run_parallel(campaign: Campaign, folder: CampaignFolder, todo: list[PlannedRun],
+                  report: Callable[[str, object], None], workers: int) -> list[RunSummary]:
+    groups: dict[tuple[str, int], list[PlannedRun]] = {}
+    for run in todo:
+        groups.setdefault((run.scenario, run.level_index), []).append(run)
+    ctx = mp.get_context("spawn")
+    events, stop = ctx.Queue(), ctx.Event()
+    summaries: list[RunSummary] = []
+    with ProcessPoolExecutor(min(workers, len(groups)), mp_context=ctx,
+                             initializer=_init_worker, initargs=(events, stop)) as pool:
+        futures = [pool.submit(_run_group, str(campaign.path.resolve()), str(folder.root),
+                               folder.identity, runs) for runs in groups.values()]
+        pending = set(futures)
+        try:
+            while pending:
+                _drain(events, report, summaries, timeout=0.2)
+                pending = {f for f in pending if not f.done()}
+        except KeyboardInterrupt:
+            stop.set()   # workers got SIGINT too: their runs ramp down; no new run starts
+            wait(futures)
+        _drain(events, report, summaries, timeout=0.0)
+        for f in futures:
+            exc = f.exception()
+            if exc is not None and not (stop.is_set() and isinstance(exc, KeyboardInterrupt)):
+                raise exc   # a worker's failure is the campaign's
+    return summaries
+
+
+def _drain(events: Any, report: Callable[[str, object], None], summaries: list[RunSummary],
+           timeout: float) -> None:
+    try:
+        while True:
+            kind, payload = events.get(timeout=timeout)
+            if kind == "end":
+                summaries.append(payload)
+            report(kind, payload)
+            timeout = 0.0
+    except queue.Empty:
+        return

@@ -1,0 +1,131 @@
+"""Campaign files (`configs/*.yaml`): rig, scenarios x levels x repetitions, chirp, control, limits.
+
+Every section is validated at load time with unknown keys rejected and every problem reported at
+once with file, line, key and value (`sim.configfile`). Paths inside a campaign file (the plant, the
+bus) are relative to the campaign file. The keys are documented in `docs/campaign-files.md`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal
+
+import yaml
+from pydantic import Field, model_validator
+
+from rig.control import ControlConfig
+from rig.excitation import ChirpConfig
+from rig.loop import Limits
+from sim.configfile import ConfigError, KeyProblems, StrictModel, load_model
+
+__all__ = ["Campaign", "CampaignFile", "load_campaign"]
+
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+
+
+class RigSection(StrictModel):
+    """Which backend drives the run: the simulated plant or the EtherCAT bus."""
+
+    backend: Literal["sim", "ethercat"] = "sim"
+    plant: str | None = None        # sim: plant YAML, relative to the campaign file
+    seed: Annotated[int, Field(ge=0)] = 0   # sim: base seed; each run derives its own from it
+    bus: str | None = None          # ethercat: rig YAML (configs/rig/*.yaml)
+
+    @model_validator(mode="after")
+    def _backend_needs(self) -> RigSection:
+        if self.backend == "sim" and self.plant is None:
+            raise KeyProblems([(("plant",), "the sim backend needs a plant file", None)])
+        if self.backend == "ethercat" and self.bus is None:
+            raise KeyProblems([(("bus",), "the ethercat backend needs a bus file", None)])
+        return self
+
+
+class Scenario(StrictModel):
+    """One structural condition; for the sim backend `name` is a scenario of the plant file."""
+
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]+$")]
+    instruction: str = ""           # what the operator does before it (real rig; --yes skips)
+    damaged: bool | None = None     # the truth, where known (simulated campaigns): for analysis
+
+
+class AnalysisSection(StrictModel):
+    """Defaults for `rig analyze` on this campaign's data."""
+
+    band_hz: tuple[NonNegative, Positive] = (1.0, 7.0)
+    confidence: Annotated[float, Field(gt=0.5, lt=1)] = 0.9973
+    resolution_hz: Positive = 0.05
+
+
+class CampaignFile(StrictModel):
+    """A campaign: scenarios x levels x repetitions of one constant-force chirp run each."""
+
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]+$")]
+    description: str = ""
+    rig: RigSection
+    scenarios: list[Scenario] = Field(min_length=1)
+    reference: str                  # the scenario damaged ones are compared against
+    levels_n: list[Positive] = Field(min_length=1)   # force amplitudes Q0, N
+    repetitions: Annotated[int, Field(ge=1)] = 1
+    friction_force_n: Positive | None = None  # dry friction at the driven point, N (beta = F/Q0)
+    chirp: ChirpConfig = ChirpConfig()
+    control: ControlConfig = ControlConfig()
+    limits: Limits
+    ramp_s: NonNegative = 0.5       # ramp of the drive to 0 V at every end of a run, s
+    settle_s: NonNegative = 1.0     # rest between runs, s (simulated in virtual time)
+    output: str | None = None       # default out/<name>, relative to the working directory
+    analysis: AnalysisSection = AnalysisSection()
+
+    @model_validator(mode="after")
+    def _consistent(self) -> CampaignFile:
+        names = [s.name for s in self.scenarios]
+        problems = [(("scenarios", i, "name"), "duplicate scenario name", n)
+                    for i, n in enumerate(names) if n in names[:i]]
+        if self.reference not in names:
+            problems.append((("reference",), f"expected one of the scenarios {names}",
+                             self.reference))
+        if len(set(self.levels_n)) != len(self.levels_n):
+            problems.append((("levels_n",), "levels must be distinct", self.levels_n))
+        if problems:
+            raise KeyProblems(problems)
+        return self
+
+
+class Campaign:
+    """A loaded campaign file with its resolved paths and its text as run."""
+
+    def __init__(self, path: Path, spec: CampaignFile, text: str) -> None:
+        self.path = path
+        self.spec = spec
+        self.text = text
+
+    def resolve(self, relative: str) -> Path:
+        """A path of the campaign file, relative to the file's folder."""
+        p = Path(relative)
+        return p if p.is_absolute() else (self.path.parent / p)
+
+    @property
+    def output(self) -> Path:
+        """The campaign folder (`output`, or out/<name>)."""
+        return Path(self.spec.output) if self.spec.output else Path("out") / self.spec.name
+
+    def resolved_yaml(self) -> str:
+        """The campaign as run: every default filled in, paths absolute (kept in each run file)."""
+        data = self.spec.model_dump(mode="json")
+        for key in ("plant", "bus"):
+            if data["rig"][key] is not None:
+                data["rig"][key] = str(self.resolve(data["rig"][key]).resolve())
+        return yaml.safe_dump(data, sort_keys=False)
+
+
+def load_campaign(path: str | Path) -> Campaign:
+    """Load and validate a campaign file; `ConfigError` names file, line, key and value."""
+    path = Path(path)
+    spec = load_model(path, CampaignFile)
+    campaign = Campaign(path, spec, path.read_text(encoding="utf-8"))
+    for key in ("plant", "bus"):
+        value = getattr(spec.rig, key)
+        if value is not None and not campaign.resolve(value).is_file():
+            raise ConfigError(str(path), [f"{path}: rig.{key}: no such file "
+                                          f"{campaign.resolve(value)} (got {value!r})"])
+    return campaign
