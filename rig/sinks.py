@@ -1,7 +1,7 @@
 """Sinks of a run (the recorder, the live view) and the thread that feeds each one from the ring.
 
 A sink is told `begin(start)` before the first cycle (on the caller's thread), gets the rows in
-blocks with `consume(rows)` and `flush()` about once a second (on its own `SinkThread`), and
+blocks with `consume(rows)` and `flush()` about twice a second (on its own `SinkThread`), and
 `end(result)` after the last row (on the caller's thread, also after its own failure, so that it
 can close its file). An exception in `consume` or `flush` ends the run: the thread closes its ring
 reader (the loop no longer waits for it), stores the error and asks the loop to stop.
@@ -29,7 +29,7 @@ if TYPE_CHECKING:
 __all__ = ["Sink", "SinkThread", "describe_error"]
 
 BLOCK_S = 0.1        # a sink takes the rows about every 100 ms
-FLUSH_S = 0.8        # and flushes about every 0.8 s: a killed writer loses < 1 s
+FLUSH_S = 0.5        # and flushes about every 0.5 s: a killed writer loses well under 1 s
 
 
 class Sink(Protocol):

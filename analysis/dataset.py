@@ -1,0 +1,158 @@
+"""Reading run files: the HDF5 layout of docs/hdf5-format.md, read without importing `rig`.
+
+    run = read_run("runs/safe/L1-1N/rep01.h5")
+    run.end_status            # "complete" | "aborted: <reason>" | "incomplete"
+    run.column("force_n")     # N, one value per cycle
+    run.unit("force_n")       # "N"
+    run.start["cycle_s"], run.stop["lateness_p99_s"], run.metadata["scenario"], run.config_yaml
+
+A run whose stop record still says `running` is *incomplete*: its writer was killed (or is still
+writing); its rows are the ones flushed, which the recorder does about twice a second. Files are
+opened in SWMR read mode: the only mode in which HDF5 opens a file whose SWMR writer never closed.
+`read_status(path)` reads only the end status; `is_complete(path)` is False for anything else,
+unreadable files included.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import h5py
+import numpy as np
+
+__all__ = ["Run", "RunFileError", "is_complete", "read_run", "read_status"]
+
+FORMAT = "rig.run"
+SUPPORTED_VERSIONS = (1,)
+
+Status = Literal["complete", "aborted", "incomplete"]
+
+
+class RunFileError(ValueError):
+    """The file is not a readable run file of a supported format version, or a column is unknown."""
+
+
+@dataclass(frozen=True)
+class Run:
+    """One run file, read whole: `samples` is (rows x channels), float64, in `columns` order."""
+
+    path: Path
+    format_version: int
+    status: Status
+    reason: str
+    columns: tuple[str, ...]
+    units: tuple[str, ...]
+    descriptions: tuple[str, ...]
+    samples: np.ndarray
+    start: Mapping[str, Any]
+    stop: Mapping[str, Any]      # empty for an incomplete run
+    metadata: Mapping[str, Any]
+    config_yaml: str
+
+    @property
+    def end_status(self) -> str:
+        """`complete`, `aborted: <reason>` or `incomplete`."""
+        return f"aborted: {self.reason}" if self.status == "aborted" else self.status
+
+    @property
+    def cycle_s(self) -> float:
+        """The cycle period, s."""
+        return float(self.start["cycle_s"])
+
+    def column(self, name: str) -> np.ndarray:
+        """The column `name` (a view into `samples`)."""
+        return self.samples[:, self._index(name)]
+
+    def unit(self, name: str) -> str:
+        """The unit of column `name`."""
+        return self.units[self._index(name)]
+
+    def _index(self, name: str) -> int:
+        try:
+            return self.columns.index(name)
+        except ValueError:
+            raise RunFileError(f"column: expected one of {list(self.columns)}, got {name!r}"
+                               ) from None
+
+
+def _plain(value: Any) -> Any:
+    """HDF5 attribute value -> str, int, float, bool or list of str."""
+    if isinstance(value, bytes | np.bytes_):
+        return value.decode(errors="replace")
+    if isinstance(value, np.ndarray):
+        return [_plain(v) for v in value.tolist()]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _attrs(obj: h5py.Group | h5py.Dataset) -> dict[str, Any]:
+    return {key: _plain(value) for key, value in obj.attrs.items()}
+
+
+def _open(path: Path) -> h5py.File:
+    """Open a run file read-only in SWMR mode and check its format and version."""
+    try:
+        f = h5py.File(path, "r", swmr=True)
+    except (OSError, ValueError) as exc:
+        raise RunFileError(f"{path}: cannot open as HDF5: {exc}") from None
+    fmt, version = _plain(f.attrs.get("format")), _plain(f.attrs.get("format_version"))
+    if fmt != FORMAT:
+        f.close()
+        raise RunFileError(f"{path}: format: expected {FORMAT!r}, got {fmt!r}")
+    if version not in SUPPORTED_VERSIONS:
+        f.close()
+        raise RunFileError(f"{path}: format_version: expected one of {list(SUPPORTED_VERSIONS)}, "
+                           f"got {version!r}")
+    return f
+
+
+def _status(stop: Mapping[str, Any]) -> tuple[Status, str]:
+    status = stop.get("status")
+    if status in ("complete", "aborted"):
+        return status, str(stop.get("reason", ""))
+    return "incomplete", ""
+
+
+def read_status(path: str | Path) -> str:
+    """The end status alone: `complete`, `aborted: <reason>` or `incomplete`."""
+    with _open(Path(path)) as f:
+        status, reason = _status(_attrs(f["stop"]))
+    return f"aborted: {reason}" if status == "aborted" else status
+
+
+def is_complete(path: str | Path) -> bool:
+    """True only for a readable run file whose end status is `complete`."""
+    try:
+        return read_status(path) == "complete"
+    except (RunFileError, KeyError):
+        return False
+
+
+def read_run(path: str | Path) -> Run:
+    """Read the whole run file at `path`."""
+    path = Path(path)
+    with _open(path) as f:
+        try:
+            samples_ds = f["samples"]
+            samples = samples_ds[()]
+            sattrs = _attrs(samples_ds)
+            stop = _attrs(f["stop"])
+            start = _attrs(f["start"])
+            metadata = _attrs(f["start/metadata"])
+            config = f["start/config_yaml"][()]
+        except KeyError as exc:
+            raise RunFileError(f"{path}: missing object: {exc}") from None
+        version = int(_plain(f.attrs["format_version"]))
+    status, reason = _status(stop)
+    columns = tuple(sattrs["columns"])
+    if samples.shape[1:] != (len(columns),):
+        raise RunFileError(f"{path}: samples: expected {len(columns)} columns, "
+                           f"got shape {samples.shape}")
+    return Run(path=path, format_version=version, status=status, reason=reason, columns=columns,
+               units=tuple(sattrs["units"]), descriptions=tuple(sattrs["descriptions"]),
+               samples=samples, start=start, stop=stop if status != "incomplete" else {},
+               metadata=metadata, config_yaml=_plain(config))
