@@ -40,10 +40,10 @@ UniformOption = Annotated[bool, typer.Option(
 
 
 def parse_grid(tokens: list[str] | None, option: str) -> Any:
-    """`--rho`/`--beta` tokens -> None, a `rig.simulate.Span` (START:STOP:N) or a list of floats."""
+    """`--rho`/`--beta` tokens -> None, a `rig.study_grids.Span` (START:STOP:N) or floats."""
     if not tokens:
         return None
-    from rig.simulate import Span
+    from rig.study_grids import Span
 
     ranges = [t for t in tokens if ":" in t]
     if ranges:

@@ -134,6 +134,7 @@ def _(r: RegimeStudy) -> dict[str, Any]:
                                for b, p in zip(r.beta, r.paper_breakaway, strict=True)]}
     return {"model": r.model, "rho": r.rho, "beta": r.beta, "regime": r.regime,
             "converged": r.converged, "residual": r.residual, "stuck_fraction": r.stuck_fraction,
+            "stops_per_cycle": r.stops_per_cycle,
             "non_converged": r.non_converged, "agreement_with_linear": r.agreement,
             "linear": {"stuck": r.linear_stuck, "beta_lim": r.beta_lim,
                        "breakaway": [{"beta": b, "rho": rb}
@@ -200,10 +201,11 @@ def _(r: ModalStudy) -> Table:
 
 @to_table.register
 def _(r: RegimeStudy) -> Table:
-    rows = [[b, rho, r.regime[i, k], r.converged[i, k], r.residual[i, k], r.stuck_fraction[i, k],
-             r.linear_stuck[i, k]] for i, b in enumerate(r.beta) for k, rho in enumerate(r.rho)]
-    return ["beta", "rho", "regime", "converged", "residual", "stuck_fraction",
-            "linear_stuck"], rows
+    rows = [[b, rho, r.regime[i, k], r.stops_per_cycle[i, k], r.converged[i, k],
+             r.residual[i, k], r.stuck_fraction[i, k], r.linear_stuck[i, k]]
+            for i, b in enumerate(r.beta) for k, rho in enumerate(r.rho)]
+    return ["beta", "rho", "regime", "stops_per_cycle", "converged", "residual",
+            "stuck_fraction", "linear_stuck"], rows
 
 
 @to_table.register

@@ -6,16 +6,7 @@ non-dimensional groups: frequency ratio rho = omega / sqrt(k/m), friction ratio 
 transmissibility in x k / Q0 (phase relative to the force), DOF indices 0-based (the CLI and the
 JSON files are 1-based).
 
-Frequency grids. `rho` is None (the default band), explicit values (> 0; sorted, duplicates
-dropped) or a `Span` START:STOP:N. The default band is [rho_f / 1000, rho_f] with
-rho_f = `RHO_STOP_FACTOR` x the highest natural frequency of the frictionless and the fully-stuck
-systems of every chain studied (safe and damaged), rounded up to 0.1, so that every mode of both
-systems and its decay lie inside. A span or the default band is refined around the resonances
-(`sim.steady.rho_grid`) unless `refine=False` (then exactly N uniform points); the damage study
-uses the union of the safe and the damaged refined grids. The paper's Eq. (27) integrates from
-rho_i = 0; the steady state needs rho > 0, so the band starts at rho_f / 1000, where the safe and
-damaged integrands agree (both scenarios keep the static stiffness), which changes eps by well
-under 0.1 % (tested).
+Frequency grids (`rig.study_grids`): the default band and START:STOP:N spans.
 
 Non-converged steady states keep their flag and residual in every result; they are left out of the
 error integrals (`analysis.error`, `where=`) and counted in the summaries.
@@ -24,132 +15,46 @@ error integrals (`analysis.error`, `where=`) and counted in the summaries.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from analysis.error import Difference, error, normalized_error
-from sim import linear, steady
+from rig.study_grids import (
+    Grid,
+    Span,
+    StudyInputError,
+    beta_values,
+    dof_index,
+    rho_values,
+    stuck_or_none,
+)
+from sim import linear
 from sim.model import Chain
 from sim.model_config import Model
+from sim.sweep import Sweep, sweep
 
 __all__ = [
     "DEFAULT_DAMAGE_BETAS",
     "DEFAULT_TRANSMISSIBILITY_BETAS",
-    "RHO_STOP_FACTOR",
     "Curve",
     "DamageCase",
     "DamageStudy",
     "ModalStudy",
     "ModalSystem",
     "RegimeStudy",
-    "Span",
-    "StudyInputError",
     "TransmissibilityStudy",
     "damage_study",
-    "default_rho_stop",
     "modal_study",
     "regime_study",
-    "rho_values",
     "transmissibility_study",
 ]
 
-RHO_STOP_FACTOR = 2.0
-DEFAULT_POINTS = 400
 DEFAULT_REGIME_POINTS = (120, 40)  # rho, beta
 DEFAULT_TRANSMISSIBILITY_BETAS = (0.25, 0.5, 1.0, 2.0, 4.0)  # Fig. 3
 DEFAULT_DAMAGE_BETAS = (0.1, 1.0, 10.0)  # Sec. 3.3
 OVERLAY_BETAS = 200
-
-
-class StudyInputError(ValueError):
-    """A study parameter is out of range; the message names it, expected vs actual."""
-
-
-@dataclass(frozen=True)
-class Span:
-    """START:STOP:N: `n` points from `start` to `stop`, linear for rho, geometric for beta."""
-
-    start: float
-    stop: float
-    n: int
-
-
-Grid = Sequence[float] | Span | None
-
-
-# ----- grids -----------------------------------------------------------------------------------
-
-def _stuck_or_none(chain: Chain) -> Chain | None:
-    """The fully-stuck chain, or None without a contact or with the contact on the driven mass."""
-    if chain.contact is None or chain.contact == chain.driven:
-        return None
-    return chain.stuck()
-
-
-def default_rho_stop(chains: Sequence[Chain]) -> float:
-    """rho_f of the default band: `RHO_STOP_FACTOR` x the highest frictionless or fully-stuck
-    natural frequency of `chains`, rounded up to 0.1."""
-    highest = max(float(linear.modes(c).frequencies.max()) for chain in chains
-                  for c in (chain, _stuck_or_none(chain)) if c is not None)
-    return math.ceil(RHO_STOP_FACTOR * highest * 10.0 - 1e-9) / 10.0
-
-
-def _check_span(span: Span, name: str, lowest: float) -> None:
-    if not (math.isfinite(span.start) and span.start > lowest):
-        raise StudyInputError(f"{name}: expected START > {lowest:g}, got {span.start:g}")
-    if not (math.isfinite(span.stop) and span.stop > span.start):
-        raise StudyInputError(f"{name}: expected STOP > START = {span.start:g}, got {span.stop:g}")
-    if span.n < 2:
-        raise StudyInputError(f"{name}: expected N >= 2 points, got {span.n}")
-
-
-def _explicit(values: Sequence[float], name: str, lowest: float, strict: bool) -> NDArray:
-    grid = np.asarray(values, dtype=float)
-    if grid.ndim != 1 or grid.size == 0:
-        raise StudyInputError(f"{name}: expected at least one value, got {list(values)}")
-    bad = ~np.isfinite(grid) | ((grid <= lowest) if strict else (grid < lowest))
-    if bad.any():
-        relation = ">" if strict else ">="
-        raise StudyInputError(f"{name}: expected finite values {relation} {lowest:g}, "
-                              f"got {grid[bad].tolist()}")
-    return np.unique(grid)
-
-
-def rho_values(rho: Grid, chains: Sequence[Chain], *, refine: bool = True,
-               points: int = DEFAULT_POINTS) -> NDArray[np.float64]:
-    """The rho grid of a study over `chains` (see the module docstring)."""
-    if rho is None:
-        stop = default_rho_stop(chains)
-        rho = Span(stop / 1000.0, stop, points)
-    if not isinstance(rho, Span):
-        return _explicit(rho, "rho", 0.0, strict=True)
-    _check_span(rho, "rho", 0.0)
-    if not refine:
-        return np.linspace(rho.start, rho.stop, rho.n)
-    return np.unique(np.concatenate([steady.rho_grid(c, rho.start, rho.stop, rho.n, refine=True)
-                                     for c in chains]))
-
-
-def _beta_values(beta: Grid, default: Sequence[float]) -> NDArray[np.float64]:
-    if beta is None:
-        beta = default
-    if isinstance(beta, Span):
-        _check_span(beta, "beta", 0.0)
-        return np.geomspace(beta.start, beta.stop, beta.n)
-    return _explicit(beta, "beta", 0.0, strict=False)
-
-
-def _dof(chain: Chain, dof: int | None) -> int:
-    """0-based DOF from a 1-based `dof` (None: the driven DOF)."""
-    if dof is None:
-        return chain.driven
-    if not 1 <= dof <= chain.n:
-        raise StudyInputError(f"dof: expected a DOF in 1..{chain.n} "
-                              f"({', '.join(chain.labels)}), got {dof}")
-    return dof - 1
 
 
 def _damaged(model: Model) -> Chain:
@@ -183,7 +88,7 @@ class ModalStudy:
 
 
 def _modal_system(chain: Chain) -> ModalSystem:
-    stuck = _stuck_or_none(chain)
+    stuck = stuck_or_none(chain)
     return ModalSystem(chain.labels, linear.modes(chain), stuck.labels if stuck else (),
                        linear.modes(stuck) if stuck else None)
 
@@ -200,7 +105,8 @@ def modal_study(model: Model) -> ModalStudy:
 class RegimeStudy:
     """Fig. 2(b): the regime of the exact steady state on the grid beta x rho.
 
-    `regime`, `converged`, `residual`, `stuck_fraction`: (len(beta), len(rho)) from `sim.steady`;
+    `regime`, `converged`, `residual`, `stuck_fraction`, `stops_per_cycle`: (len(beta), len(rho))
+    from `sim.sweep` (`sim.steady`);
     `linear_stuck`: where the linear criterion allows the fully-stuck state (|H| <= mu beta);
     `overlay`: the linear regime map on a fine log beta grid (breakaway curves, beta_lim);
     `paper_beta_lim`, `paper_breakaway` (per beta): Eqs. (14)-(16) corrected, only for the paper's
@@ -214,6 +120,7 @@ class RegimeStudy:
     converged: NDArray[np.bool_]
     residual: NDArray[np.float64]
     stuck_fraction: NDArray[np.float64]
+    stops_per_cycle: NDArray[np.int_]
     linear_stuck: NDArray[np.bool_]
     breakaway: list[NDArray[np.float64]]
     beta_lim: float
@@ -236,7 +143,7 @@ class RegimeStudy:
 
 def _paper_xi_star(chain: Chain) -> float | None:
     """xi* of Eq. (11) when `chain` is the paper's configuration 1 with a unit stuck mode."""
-    stuck = _stuck_or_none(chain)
+    stuck = stuck_or_none(chain)
     if chain.n != 2 or chain.contact != 0 or stuck is None:
         return None
     if not (np.isclose(stuck.mass[0, 0], 1.0) and np.isclose(stuck.stiffness[0, 0], 1.0)):
@@ -254,15 +161,16 @@ def regime_study(model: Model, rho: Grid = None, beta: Grid = None, *,
     if beta is None:
         limit = linear.beta_lim(chain)
         beta = Span(0.05, 1.5 * limit if math.isfinite(limit) else 100.0, n_beta)
-    betas = _beta_values(beta, ())
-    sw = steady.sweep(chain, rho_grid, betas)
+    betas = beta_values(beta, ())
+    sw = sweep(chain, rho_grid, betas)
     linear_map = linear.regime_map(chain, rho_grid, betas)
     overlay = linear.regime_map(chain, rho_grid, np.geomspace(
         max(float(betas.min()), 1e-3), float(betas.max()), OVERLAY_BETAS))
     xi = _paper_xi_star(chain)
     return RegimeStudy(
         model.name, rho_grid, betas, np.asarray(sw.regime), np.asarray(sw.converged),
-        np.asarray(sw.residual), np.asarray(sw.stuck_fraction), linear_map.stuck,
+        np.asarray(sw.residual), np.asarray(sw.stuck_fraction), np.asarray(sw.stops_per_cycle),
+        linear_map.stuck,
         linear_map.breakaway, linear_map.beta_lim, overlay,
         linear.paper_beta_lim(xi) if xi is not None else None,
         [linear.paper_breakaway(xi, b) if b > 0 else (math.nan, math.nan) for b in betas]
@@ -288,7 +196,7 @@ class Curve:
         return int(np.count_nonzero(~self.converged))
 
 
-def _curves(sw: steady.Sweep, dof: int) -> tuple[Curve, ...]:
+def _curves(sw: Sweep, dof: int) -> tuple[Curve, ...]:
     return tuple(Curve(float(b), np.asarray(sw.harmonic[i, :, dof]), np.asarray(sw.regime[i]),
                        np.asarray(sw.converged[i]), np.asarray(sw.residual[i]),
                        np.asarray(sw.stuck_fraction[i])) for i, b in enumerate(sw.beta))
@@ -323,12 +231,12 @@ def transmissibility_study(model: Model, beta: Grid = None, rho: Grid = None, *,
     if system not in ("safe", "damaged"):
         raise StudyInputError(f"system: expected 'safe' or 'damaged', got {system!r}")
     chain = model.safe if system == "safe" else _damaged(model)
-    index = _dof(chain, dof)
-    betas = _beta_values(beta, DEFAULT_TRANSMISSIBILITY_BETAS)
+    index = dof_index(chain, dof)
+    betas = beta_values(beta, DEFAULT_TRANSMISSIBILITY_BETAS)
     rho_grid = rho_values(rho, [chain], refine=refine)
-    sw = steady.sweep(chain, rho_grid, betas)
+    sw = sweep(chain, rho_grid, betas)
     stuck = (linear.stuck_frf(chain, rho_grid)[:, index]
-             if _stuck_or_none(chain) is not None else None)
+             if stuck_or_none(chain) is not None else None)
     return TransmissibilityStudy(model.name, system, index, chain.labels[index], rho_grid,
                                  _curves(sw, index), linear.frf(chain, rho_grid)[:, index], stuck)
 
@@ -385,13 +293,13 @@ def damage_study(model: Model, beta: Grid = None, rho: Grid = None, *,
     if damaged.driven != dof:
         raise StudyInputError(f"damage: expected the damaged chain driven at DOF {dof + 1} like "
                               f"the safe one, got DOF {damaged.driven + 1}")
-    betas = _beta_values(beta, DEFAULT_DAMAGE_BETAS)
+    betas = beta_values(beta, DEFAULT_DAMAGE_BETAS)
     rho_grid = rho_values(rho, [safe, damaged], refine=refine)
     frictionless = (linear.frf(safe, rho_grid)[:, dof], linear.frf(damaged, rho_grid)[:, dof])
     reference = error(*frictionless, rho_grid, band=band, difference=difference)
     cases = []
-    for s, d in zip(_curves(steady.sweep(safe, rho_grid, betas), dof),
-                    _curves(steady.sweep(damaged, rho_grid, betas), dof), strict=True):
+    for s, d in zip(_curves(sweep(safe, rho_grid, betas), dof),
+                    _curves(sweep(damaged, rho_grid, betas), dof), strict=True):
         used = s.converged & d.converged
         options = {"band": band, "difference": difference, "where": used}
         cases.append(DamageCase(
@@ -399,7 +307,7 @@ def damage_study(model: Model, beta: Grid = None, rho: Grid = None, *,
             normalized_error(s.harmonic, d.harmonic, *frictionless, rho_grid, **options)))
     stuck = None
     stuck_eps = None
-    if _stuck_or_none(safe) is not None:
+    if stuck_or_none(safe) is not None:
         stuck = (linear.stuck_frf(safe, rho_grid)[:, dof],
                  linear.stuck_frf(damaged, rho_grid)[:, dof])
         stuck_eps = error(*stuck, rho_grid, band=band, difference=difference)
