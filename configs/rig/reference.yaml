@@ -1,0 +1,35 @@
+# The reference rig's EtherCAT segment (docs/ethercat.md describes every key).
+# EK1100 coupler, EL3356 strain gauge (load cell in the stinger), EL5101 encoder at the driven mass,
+# EL4132 +-10 V DAC to the exciter's amplifier.
+interface: ecm0            # the master's network interface (the veth end `rig bus virtual up` makes)
+cycle_s: 0.001             # 1 kHz
+receive_timeout_us: 700    # below the cycle period
+watchdog_ms: 100           # process-data watchdog: outputs to 0 V when no frame came for this long
+max_bad_cycles: 10         # more consecutive lost frames / working-counter errors end the run
+state_check_cycles: 500    # AL states read every this many cycles (and on a working-counter error)
+slaves:                    # in bus order; name = SII string 1
+  - {name: EK1100, vendor_id: 0x00000002, product_code: 0x044C2C52}
+  - {name: EL3356, vendor_id: 0x00000002, product_code: 0x0D1C3052}
+  - {name: EL5101, vendor_id: 0x00000002, product_code: 0x13ED3052}
+  - {name: EL4132, vendor_id: 0x00000002, product_code: 0x10243052}
+signals:                   # SI value = count * scale + offset
+  force:                   # EL3356 inputs: u16 status, s32 value (1 count = 1 mN)
+    slave: EL3356
+    byte_offset: 2
+    type: s32
+    scale: 1.0e-3
+    unit: N
+  displacement:            # EL5101 inputs: u8 status, u16 counter, u16 latch (0.05 mm per count)
+    slave: EL5101
+    byte_offset: 1
+    type: u16
+    scale: 5.0e-5
+    unit: m
+    counter: true          # wraps within a run: the master unwraps it
+  drive:                   # EL4132 outputs: 2 x s16, +-32767 = +-10 V; channel 1 drives
+    slave: EL4132
+    byte_offset: 0
+    type: s16
+    scale: 3.0518509475997192e-4   # 10 V / 32767
+    unit: V
+    range: [-32767, 32767]

@@ -1,0 +1,317 @@
+"""The EtherCAT backend: SOEM through pysoem, configured by a rig bus file (`rig.bus_config`).
+
+Bring-up (`open`): open the interface, `config_init`, compare the slaves found with the expected
+ones (a `BusMismatch` lists expected against found; the bus is set back to INIT, nothing driven),
+`config_map`, check the signals fit the images, SAFE_OP, process-data watchdog set on every slave
+with outputs, outputs at their safe state, one priming exchange. OP is requested on the first
+`exchange` (the loop's priming exchange), so the watchdog starts only once the loop cycles.
+
+Per cycle (`exchange`): the drive is encoded (saturated to the DAC's range) into the DAC's output
+image before the frame is sent; `receive_processdata` waits at most `receive_timeout_us` (below
+the period); the working counter is compared with the expected one; inputs are decoded with the
+calibration, the encoder's counter unwrapped. A lost frame or a working-counter error gives
+`ok=False` with the last good values and the count of consecutive bad cycles; more than
+`max_bad_cycles` in a row raise `BackendError`. The AL states are read beside the cycle - every
+`state_check_cycles` cycles and on a working-counter error - and a slave out of OP raises
+`BackendError` with its AL status code (a slave that does not answer: a cable pull).
+
+`close`: outputs to their safe state, sent, bus to INIT, interface closed; safe to call twice.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+
+from rig.backends.base import BackendError, BackendInfo, Sample
+from rig.bus_config import BusConfig, FoundSlave, SignalSpec, compare_slaves, state_text
+
+__all__ = ["BusMismatch", "BusStats", "EthercatBackend", "scan"]
+
+_OP, _SAFE_OP, _INIT = 8, 4, 1
+_NO_FRAME = -1
+_STATE_TIMEOUT_US = 2_000_000
+_OP_TRIES = 500
+_OP_POLL_US = 2000
+_PROBE_TIMEOUT_US = 2000
+_RECHECK_BAD = 5  # while bad cycles go on, read the states again every this many cycles
+
+
+class BusMismatch(BackendError):
+    """The bus is not the configured one; `problems` has one line per differing slave."""
+
+    def __init__(self, interface: str, problems: list[str]) -> None:
+        self.problems = problems
+        super().__init__(f"EtherCAT on {interface}: the bus does not match the configuration:\n"
+                         + "\n".join(f"  {p}" for p in problems))
+
+
+@dataclass
+class BusStats:
+    """What the bus did in this run: cycles exchanged, frames lost, working-counter errors, AL
+    state reads beside the cycle."""
+
+    cycles: int = 0
+    lost_frames: int = 0
+    wkc_errors: int = 0
+    state_checks: int = 0
+
+
+class _Signal:
+    """A signal resolved on the bus: the pysoem slave, the spec and its `struct` format."""
+
+    def __init__(self, key: str, spec: SignalSpec, slave: object, image_bytes: int,
+                 position: int, image: str) -> None:
+        if spec.byte_offset + spec.size > image_bytes:
+            raise BackendError(f"signals.{key}: expected byte_offset + {spec.size} <= {image_bytes}"
+                               f" (the {image} image of slave {position}), got byte_offset "
+                               f"{spec.byte_offset}")
+        self.spec = spec
+        self.slave = slave
+        self.fmt = struct.Struct(spec.format)
+        self.offset = spec.byte_offset
+
+
+def _found(master: object) -> list[FoundSlave]:
+    return [FoundSlave(i + 1, s.name, s.man, s.id, s.rev, s.state)
+            for i, s in enumerate(master.slaves)]  # type: ignore[attr-defined]
+
+
+def scan(interface: str) -> list[FoundSlave]:
+    """The slaves on `interface` (`config_init` only: PRE_OP, nothing mapped), then INIT."""
+    import pysoem
+
+    master = pysoem.Master()
+    try:
+        master.open(interface)
+    except ConnectionError as exc:
+        raise BackendError(f"EtherCAT: cannot open interface {interface!r}: {exc}") from None
+    try:
+        n = master.config_init()
+        if n > 0:
+            master.read_state()
+        found = _found(master) if n > 0 else []
+        master.state = _INIT
+        master.write_state()
+        return found
+    finally:
+        master.close()
+
+
+class EthercatBackend:
+    """The rig on EtherCAT as the bus file `config` describes it (`interface` overrides the
+    file's, e.g. for a test's veth pair)."""
+
+    def __init__(self, config: BusConfig, *, interface: str | None = None) -> None:
+        self.config = config
+        self.interface = interface or config.interface
+        self.stats = BusStats()
+        self._master: object | None = None
+        self._in_op = False
+        self._sample = Sample()
+        self._bad = 0
+
+    # -- bring-up -----------------------------------------------------------------------------
+    def open(self) -> BackendInfo:
+        """Bring the bus to SAFE_OP with outputs safe and one exchange done; see the module."""
+        import pysoem
+
+        if self._master is not None:
+            raise BackendError("EtherCAT backend: already open")
+        master = pysoem.Master()
+        try:
+            master.open(self.interface)
+        except ConnectionError as exc:
+            raise BackendError(f"EtherCAT: cannot open interface {self.interface!r}: {exc}") \
+                from None
+        self._master = master
+        try:
+            return self._bring_up(master)
+        except BaseException:
+            self._shutdown(send_safe=False)
+            raise
+
+    def _bring_up(self, master: object) -> BackendInfo:
+        import pysoem
+
+        cfg = self.config
+        n = master.config_init()
+        found = _found(master) if n > 0 else []
+        problems = compare_slaves(cfg.slaves, found)
+        if problems:
+            raise BusMismatch(self.interface, problems)
+        io_bytes = master.config_map()
+        slaves = master.slaves
+        self._force, self._disp = (
+            _Signal(k, getattr(cfg.signals, k), slaves[i], len(slaves[i].input), i + 1, "input")
+            for k, i in (("force", cfg.slave_index(cfg.signals.force.slave)),
+                         ("displacement", cfg.slave_index(cfg.signals.displacement.slave))))
+        d = cfg.slave_index(cfg.signals.drive.slave)
+        self._drive = _Signal("drive", cfg.signals.drive, slaves[d], len(slaves[d].output), d + 1,
+                              "output")
+        if master.state_check(pysoem.SAFEOP_STATE, _STATE_TIMEOUT_US) != pysoem.SAFEOP_STATE:
+            self._raise_states("did not reach SAFE_OP")
+        for s in slaves:
+            if len(s.output):
+                s.set_watchdog("processdata", cfg.watchdog_ms)
+        self._out = bytearray(len(self._drive.slave.output))
+        self._safe_count = cfg.signals.drive.count(0.0)
+        self._write_safe_outputs(master)
+        self._expected_wkc = master.expected_wkc
+        self._counter_span = None
+        if cfg.signals.displacement.counter:
+            lo, hi = cfg.signals.displacement.type_range()
+            self._counter_span = hi - lo + 1
+        self._raw_counter: int | None = None
+        self._counter = 0
+        self._last = (0.0, 0.0)
+        master.send_processdata()
+        if master.receive_processdata(_STATE_TIMEOUT_US) == self._expected_wkc:
+            self._decode()
+        self._sample.force_n, self._sample.displacement_m = self._last
+        identity = "; ".join(f"{f.position}: {f.identity()}" for f in found)
+        return BackendInfo(
+            kind="ethercat", cycle_s=cfg.cycle_s,
+            description=f"EtherCAT on {self.interface}: " + ", ".join(f.name for f in found),
+            details={"interface": self.interface, "slaves": identity,
+                     "expected_wkc": str(self._expected_wkc), "io_map_bytes": str(io_bytes),
+                     "watchdog_ms": f"{cfg.watchdog_ms:g}",
+                     "receive_timeout_us": str(cfg.receive_timeout_us)},
+            drive_limit_v=cfg.drive_limit_v())
+
+    def _write_safe_outputs(self, master: object) -> None:
+        for s in master.slaves:  # type: ignore[attr-defined]
+            s.output = bytes(len(s.output))
+        self._encode(self._safe_count)
+
+    def _encode(self, count: int) -> None:
+        d = self._drive
+        d.fmt.pack_into(self._out, d.offset, count)
+        d.slave.output = bytes(self._out)
+
+    def _go_op(self) -> None:
+        import pysoem
+
+        m = self._master
+        m.state = pysoem.OP_STATE  # type: ignore[union-attr]
+        m.write_state()  # type: ignore[union-attr]
+        for _ in range(_OP_TRIES):
+            m.send_processdata()  # type: ignore[union-attr]
+            m.receive_processdata(self.config.receive_timeout_us)  # type: ignore[union-attr]
+            if m.state_check(pysoem.OP_STATE, _OP_POLL_US) == pysoem.OP_STATE:  # type: ignore
+                self._in_op = True
+                return
+        self._raise_states("did not reach OP")
+
+    # -- the cycle ----------------------------------------------------------------------------
+    def exchange(self, drive_v: float) -> Sample:
+        """Write the drive (V, saturated), exchange one frame, return that cycle's inputs (SI)."""
+        m = self._master
+        if m is None:
+            raise BackendError("EtherCAT backend: exchange before open")
+        if not self._in_op:
+            self._go_op()
+        self._encode(self._drive.spec.count(drive_v))
+        m.send_processdata()  # type: ignore[attr-defined]
+        wkc = m.receive_processdata(self.config.receive_timeout_us)  # type: ignore[attr-defined]
+        st = self.stats
+        st.cycles += 1
+        sample = self._sample
+        if wkc == self._expected_wkc:
+            self._decode()
+            sample.force_n, sample.displacement_m = self._last
+            sample.ok = True
+            sample.bad_cycles = self._bad = 0
+        else:
+            self._bad += 1
+            sample.ok = False
+            sample.bad_cycles = self._bad
+            if wkc == _NO_FRAME:
+                st.lost_frames += 1
+            else:
+                st.wkc_errors += 1
+                if self._bad == 1 or self._bad % _RECHECK_BAD == 0:
+                    self._check_states(f"working counter {wkc}, expected {self._expected_wkc}")
+            if self._bad > self.config.max_bad_cycles:
+                what = "no frame returned" if wkc == _NO_FRAME else \
+                    f"working counter {wkc}, expected {self._expected_wkc}"
+                raise BackendError(f"EtherCAT on {self.interface}: {self._bad} consecutive bad "
+                                   f"cycles (max_bad_cycles = {self.config.max_bad_cycles}); "
+                                   f"last: {what}")
+        if st.cycles % self.config.state_check_cycles == 0:
+            self._check_states("periodic check")
+        return sample
+
+    def _decode(self) -> None:
+        f, d = self._force, self._disp
+        force = f.spec.value(f.fmt.unpack_from(f.slave.input, f.offset)[0])
+        raw = d.fmt.unpack_from(d.slave.input, d.offset)[0]
+        span = self._counter_span
+        if span is None:
+            count = raw
+        elif self._raw_counter is None:
+            count = self._counter = raw
+        else:
+            step = (raw - self._raw_counter) % span
+            self._counter += step - span if step >= span // 2 else step
+            count = self._counter
+        self._raw_counter = raw
+        self._last = (force, d.spec.value(count))
+
+    # -- AL states beside the cycle -----------------------------------------------------------
+    def _check_states(self, why: str) -> None:
+        """Read the AL states; raise `BackendError` naming every slave out of OP or silent."""
+        m = self._master
+        self.stats.state_checks += 1
+        all_op = m.read_state() == _OP and all(s.state == _OP for s in m.slaves)  # type: ignore
+        if all_op and why == "periodic check":
+            return
+        problems = self._probe_all()
+        if problems:
+            raise BackendError(f"EtherCAT on {self.interface}: {why}: " + "; ".join(problems))
+
+    def _probe_all(self) -> list[str]:
+        """One line per slave that is not in OP (with its AL status code) or does not answer."""
+        import pysoem
+
+        problems = []
+        for i, s in enumerate(self._master.slaves):  # type: ignore[union-attr]
+            try:
+                raw = s._fprd(0x0130, 6, _PROBE_TIMEOUT_US)
+            except pysoem.WkcError:
+                problems.append(f"slave {i + 1} ({s.name}) does not answer (cable pulled or "
+                                "slave lost)")
+                continue
+            status, code = raw[0], raw[4] | raw[5] << 8
+            if status != _OP:
+                problems.append(f"slave {i + 1} ({s.name}) left OP: {state_text(status)}, AL "
+                                f"status code 0x{code:04X} "
+                                f"({pysoem.al_status_code_to_string(code)})")
+        return problems
+
+    def _raise_states(self, what: str) -> None:
+        problems = self._probe_all()
+        raise BackendError(f"EtherCAT on {self.interface}: {what}: "
+                           + ("; ".join(problems) or "every slave answers in OP"))
+
+    # -- shutdown -----------------------------------------------------------------------------
+    def close(self) -> None:
+        """Outputs to their safe state and sent, bus to INIT, interface closed (idempotent)."""
+        self._shutdown(send_safe=True)
+
+    def _shutdown(self, *, send_safe: bool) -> None:
+        m = self._master
+        if m is None:
+            return
+        self._master = None
+        try:
+            if send_safe and hasattr(self, "_out"):
+                self._write_safe_outputs(m)
+                for _ in range(3):
+                    m.send_processdata()  # type: ignore[attr-defined]
+                    m.receive_processdata(self.config.receive_timeout_us)  # type: ignore
+            m.state = _INIT  # type: ignore[attr-defined]
+            m.write_state()  # type: ignore[attr-defined]
+        finally:
+            self._in_op = False
+            m.close()  # type: ignore[attr-defined]

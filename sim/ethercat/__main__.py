@@ -1,0 +1,97 @@
+"""`python -m sim.ethercat`: emulate a rig bus file's slaves on a network interface (root).
+
+    python -m sim.ethercat --iface ecs0 --bus configs/rig/reference.yaml \
+        [--plant configs/plant/pantograph.yaml --scenario safe --seed 0] \
+        [--slaves EK1100,EL3356,EL4132] [--fault lose:probability=0.001 ...] [--events FILE]
+
+Without `--plant` a static linear stand-in (`LinearPlant`) is bound. `--slaves` emulates another
+line than the file's (names from the terminal catalogue) to show a master refusing it. Events are
+JSON lines on stdout (or FILE). SIGTERM or SIGINT stops it; exit 0, or 2 for bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+
+from sim.configfile import ConfigError
+from sim.ethercat.binding import BindingError, LinearPlant, ProcessBinding, SteppedPlant
+from sim.ethercat.esc import SlaveController
+from sim.ethercat.faults import FaultError, FaultInjector, parse_fault
+from sim.ethercat.segment import Segment
+from sim.ethercat.segment_config import SegmentConfig, load_segment
+from sim.ethercat.server import Events, serve
+from sim.ethercat.terminals import CATALOGUE, Terminal, TerminalError, terminal_for
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m sim.ethercat", description=__doc__.split("\n")[0])
+    p.add_argument("--iface", required=True, help="interface to serve (the emulator's veth end)")
+    p.add_argument("--bus", required=True, type=Path, help="rig bus file (configs/rig/*.yaml)")
+    p.add_argument("--plant", type=Path, help="plant file (configs/plant/*.yaml)")
+    p.add_argument("--scenario", default="safe", help="plant scenario (default: safe)")
+    p.add_argument("--seed", type=int, default=0, help="plant and fault seed (default: 0)")
+    p.add_argument("--slaves", help="comma-separated terminal names to emulate instead of the "
+                   "bus file's slaves")
+    p.add_argument("--fault", action="append", default=[], help="KIND:key=value,... (repeatable)")
+    p.add_argument("--events", type=Path, help="write the JSON-lines events here (default: "
+                   "stdout)")
+    return p
+
+
+def _terminals(config: SegmentConfig, names: str | None) -> list[Terminal]:
+    if names is None:
+        return [terminal_for(s.vendor_id, s.product_code) for s in config.slaves]
+    by_name = {t.name: t for t in CATALOGUE}
+    out = []
+    for name in (n.strip() for n in names.split(",")):
+        if name not in by_name:
+            raise TerminalError(f"--slaves: expected names among {sorted(by_name)}, got {name!r}")
+        out.append(by_name[name])
+    return out
+
+
+def _plant(args: argparse.Namespace, config: SegmentConfig) -> SteppedPlant:
+    if args.plant is None:
+        return LinearPlant()
+    from sim.plant import Plant, load_plant
+
+    plant_config = load_plant(args.plant)
+    if abs(plant_config.cycle_s - config.cycle_s) > 1e-12:
+        raise ValueError(f"--plant cycle_s: expected the bus file's {config.cycle_s:g} s, got "
+                         f"{plant_config.cycle_s:g} s")
+    return Plant(plant_config, args.scenario, args.seed)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the emulator until SIGTERM/SIGINT; return the exit code."""
+    args = _parser().parse_args(argv)
+    stream = sys.stdout if args.events is None else args.events.open("w", encoding="utf-8")
+    events = Events(stream)
+    try:
+        config = load_segment(args.bus)
+        slaves = [SlaveController(t, i, listener=events.state_listener)
+                  for i, t in enumerate(_terminals(config, args.slaves))]
+        segment = Segment(slaves)
+        binding = ProcessBinding(config, slaves, _plant(args, config))
+        faults = FaultInjector([parse_fault(f) for f in args.fault], segment, seed=args.seed)
+    except (ConfigError, TerminalError, BindingError, FaultError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if binding.unbound:
+        events.emit("unbound", signals=binding.unbound)
+    stop = []
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.append(True))
+    try:
+        serve(args.iface, segment, binding, faults, events, lambda: bool(stop))
+    except OSError as exc:
+        print(f"error: --iface {args.iface}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

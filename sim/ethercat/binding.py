@@ -1,0 +1,132 @@
+"""Process data <-> plant: the emulated terminals' images bound to a plant stepped once per frame.
+
+Per process-data frame, after the reply has been sent: the drive (V) is decoded from the DAC's
+output image as it acts on the world (the written counts in OP, the safe state otherwise), the plant
+advances one cycle with it held, and the measured force (N) and displacement (m) are encoded into
+the load cell's and the encoder's input images with the rig file's calibration inverted (force
+saturated to its entry's range, the encoder counter wrapping). The next frame reads them: the
+inputs a frame returns were latched before its outputs act, as on a real bus, so the samples lag
+the in-process backend's by one cycle (force and displacement alike: the FRF is unchanged).
+"""
+
+from __future__ import annotations
+
+import struct
+from typing import Protocol
+
+from sim.ethercat.esc import SlaveController
+from sim.ethercat.segment_config import SegmentConfig, SignalSpec
+from sim.ethercat.sii import INPUT_SM_START
+
+__all__ = ["BindingError", "LinearPlant", "ProcessBinding", "SteppedPlant"]
+
+
+class BindingError(ValueError):
+    """A signal that does not fit the emulated slave's process image."""
+
+
+class SteppedPlant(Protocol):
+    """What the emulator needs from a plant (`sim.plant.Plant` is one)."""
+
+    def step(self, drive_v: float) -> tuple[float, float]:
+        """One cycle with `drive_v` (V) held -> measured (force N, displacement m)."""
+        ...
+
+    def reset(self) -> None:
+        """Back to rest, time 0."""
+        ...
+
+
+class LinearPlant:
+    """A static linear stand-in for `sim.plant.Plant`: force = `gain_n_per_v` x the drive of the
+    cycle, displacement = `compliance_m_per_n` x force (for tests and demos of the bus alone)."""
+
+    def __init__(self, gain_n_per_v: float = 2.0, compliance_m_per_n: float = 1e-3) -> None:
+        self.gain_n_per_v = gain_n_per_v
+        self.compliance_m_per_n = compliance_m_per_n
+
+    def step(self, drive_v: float) -> tuple[float, float]:
+        """Measured (force N, displacement m) at the end of a cycle with `drive_v` held."""
+        force = self.gain_n_per_v * drive_v
+        return force, self.compliance_m_per_n * force
+
+    def reset(self) -> None:
+        """Stateless: nothing to reset."""
+
+
+class _Entry:
+    """A resolved signal: its slave, address in that slave's memory, format and calibration."""
+
+    def __init__(self, key: str, spec: SignalSpec, slave: SlaveController, image_bytes: int,
+                 base: int) -> None:
+        if spec.byte_offset + spec.size > image_bytes:
+            raise BindingError(f"signals.{key}: expected byte_offset + {spec.size} <= "
+                               f"{image_bytes} (the {slave.terminal.name} image at position "
+                               f"{slave.position + 1}), got byte_offset {spec.byte_offset}")
+        self.spec = spec
+        self.slave = slave
+        self.fmt = struct.Struct(spec.format)
+        self.address = base + spec.byte_offset
+
+
+def _find(config: SegmentConfig, key: str, slaves: list[SlaveController]
+          ) -> SlaveController | None:
+    """The emulated slave carrying signal `key`: the configured position if the emulated line
+    has the configured slave there, else the first emulated slave of that name, else None."""
+    index = config.slave_index(getattr(config.signals, key).slave)
+    name = config.slaves[index].name
+    if index < len(slaves) and slaves[index].terminal.name == name:
+        return slaves[index]
+    return next((s for s in slaves if s.terminal.name == name), None)
+
+
+class ProcessBinding:
+    """Binds `config.signals` to the emulated `slaves` and steps `plant` once per frame.
+
+    The emulated line may differ from the configured one (to show a master refusing it): a signal
+    whose slave is not emulated stays unbound (its input reads 0; an unbound drive is 0 V), and
+    `unbound` names it.
+    """
+
+    def __init__(self, config: SegmentConfig, slaves: list[SlaveController],
+                 plant: SteppedPlant) -> None:
+        sig = config.signals
+        self.unbound: list[str] = []
+        entries: dict[str, _Entry | None] = {}
+        for key in ("force", "displacement", "drive"):
+            slave = _find(config, key, slaves)
+            spec = getattr(sig, key)
+            if slave is None:
+                self.unbound.append(key)
+                entries[key] = None
+            elif key == "drive":
+                entries[key] = _Entry(key, spec, slave, slave.terminal.output_bytes, 0)
+            else:
+                entries[key] = _Entry(key, spec, slave, slave.terminal.input_bytes,
+                                      INPUT_SM_START)
+        self._force, self._disp, self._drive = (entries["force"], entries["displacement"],
+                                                entries["drive"])
+        if self._drive is not None:
+            dac = self._drive.slave
+            safe = bytearray(dac.safe_outputs)
+            self._drive.fmt.pack_into(safe, sig.drive.byte_offset, sig.drive.count(0.0))
+            dac.safe_outputs = bytes(safe)
+        self.plant = plant
+        self.steps = 0
+        self.drive_v = 0.0
+
+    def current_drive_v(self) -> float:
+        """The drive the DAC puts out now, V (its safe state unless it is in OP)."""
+        e = self._drive
+        if e is None:
+            return 0.0
+        return e.spec.value(e.fmt.unpack_from(e.slave.output_image(), e.address)[0])
+
+    def step(self) -> None:
+        """Advance the plant one cycle with the current drive; latch its measurements."""
+        self.drive_v = drive = self.current_drive_v()
+        measured = self.plant.step(drive)
+        for e, value in zip((self._force, self._disp), measured, strict=True):
+            if e is not None:
+                e.fmt.pack_into(e.slave.mem, e.address, e.spec.count(value))
+        self.steps += 1

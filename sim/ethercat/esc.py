@@ -1,0 +1,285 @@
+"""One emulated EtherCAT slave controller (ESC): registers, AL state machine, SII EEPROM interface,
+FMMUs, sync managers, working-counter rules and the process-data watchdog.
+
+Memory: 4 kB of registers (0x0000-0x0FFF) and 4 kB of process RAM (0x1000-0x1FFF); the output
+image lives at SM2 (`OUTPUT_SM_START`), the input image at SM3 (`INPUT_SM_START`). Registers
+with behaviour (ETG.1000.4 / ESC datasheets):
+- 0x0010 station address; 0x0110 DL status (set by the segment from the links);
+- 0x0120 AL control -> 0x0130 AL status (INIT 1, PRE_OP 2, SAFE_OP 4, OP 8, error flag 0x10) and
+  0x0134 AL status code: INIT->PRE_OP->SAFE_OP->OP one step at a time, any lower state at once; an
+  invalid request sets the error flag with 0x0011; PRE_OP->SAFE_OP checks SM2/SM3 against the
+  PDOs (0x001D outputs, 0x001E inputs); with the error flag set a higher state needs the
+  acknowledge bit (0x10), which clears the error;
+- 0x0400 watchdog divider, 0x0420 process-data watchdog: in OP, when no frame has written the
+  outputs for (0x0420) x (0x0400 + 2) x 40 ns, the slave falls to SAFE_OP + error, code 0x001B,
+  and its outputs go to their safe state (100 ms with the default registers);
+- 0x0502 EEPROM control/status (8-byte reads, never busy), 0x0504 word address, 0x0508 data;
+- 0x0600 + 16 i FMMUs (byte-aligned mappings only), 0x0800 + 8 i sync managers.
+Working counter per datagram: +1 read, +1 write, +3 read-write (registers); logical: +1 if the
+inputs were read, +1 (LWR) or +2 (LRW) if the outputs were written. Inputs are readable from
+SAFE_OP on, outputs writable in OP only.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Callable
+
+from sim.ethercat.frames import APRD, APRW, BRD, BRW, FPRD, FPRW, LRD, LRW, LWR
+from sim.ethercat.sii import INPUT_SM_START, OUTPUT_SM_START
+from sim.ethercat.terminals import Terminal
+
+__all__ = ["AL_CODES", "INIT", "OP", "PRE_OP", "SAFE_OP", "SlaveController", "StateListener",
+           "state_text"]
+
+INIT, PRE_OP, BOOT, SAFE_OP, OP = 1, 2, 3, 4, 8
+ERROR = 0x10
+STATE_NAMES = {INIT: "INIT", PRE_OP: "PRE_OP", BOOT: "BOOT", SAFE_OP: "SAFE_OP", OP: "OP"}
+
+
+def state_text(al_status: int) -> str:
+    """AL status register -> "SAFE_OP+ERROR" etc."""
+    text = STATE_NAMES.get(al_status & 0x0F, f"state 0x{al_status & 0x0F:X}")
+    return text + "+ERROR" if al_status & ERROR else text
+
+
+AL_CODES = {0x0000: "no error", 0x0011: "invalid requested state change",
+            0x001A: "synchronization error", 0x001B: "sync manager watchdog",
+            0x001D: "invalid output configuration", 0x001E: "invalid input configuration"}
+"""The AL status codes the emulator sets (ETG.1000.6 Table 11)."""
+
+MEM_SIZE = 0x2000
+EEPROM_BYTES = 2048
+_AL_CONTROL, _AL_STATUS, _AL_CODE = 0x0120, 0x0130, 0x0134
+_EEP_CONTROL, _EEP_ADDRESS, _EEP_DATA = 0x0502, 0x0504, 0x0508
+_EEP_READ64 = 0x0040
+_EEP_CMD_ERROR = 0x2000
+_WD_DIVIDER, _WD_PDI, _WD_PROCESS = 0x0400, 0x0410, 0x0420
+_FMMU0, _SM0 = 0x0600, 0x0800
+_N_FMMU, _N_SM = 3, 4
+_READONLY = ((0x0000, 0x0010), (0x0110, 0x0112), (_AL_STATUS, 0x0136))
+_READS = frozenset({APRD, FPRD, BRD})
+_READ_WRITES = frozenset({APRW, FPRW, BRW})
+_DL_LAST = 0x5611   # port 0 open with communication, ports 1-3 closed (end of the line)
+_DL_MIDDLE = 0x5A31  # ports 0 and 1 open with communication
+
+StateListener = Callable[["SlaveController", int, int], None]
+"""Called with (slave, old AL status, new AL status) on every AL status change."""
+
+
+class SlaveController:
+    """The ESC of `terminal` at bus position `position` (0-based); `listener` hears AL changes."""
+
+    def __init__(self, terminal: Terminal, position: int, *,
+                 listener: StateListener | None = None) -> None:
+        self.terminal = terminal
+        self.position = position
+        self.listener = listener
+        image = terminal.sii(serial=0x1000 + position)
+        self.eeprom = image + b"\xff" * (EEPROM_BYTES - len(image))
+        self.mem = bytearray(MEM_SIZE)
+        self.station = 0
+        self.fmmus: list[tuple[int, int, int, int]] = []  # (log start, log end, phys, type)
+        self.safe_outputs = bytes(terminal.output_bytes)
+        self.now = 0.0  # time of the frame being processed, monotonic s (set by the segment)
+        self.last_output_s = 0.0
+        self.watchdog_s = 0.0
+        self._watchdog_on = False
+        self._reset_registers()
+
+    # -- state --------------------------------------------------------------------------------
+    def _reset_registers(self) -> None:
+        m = self.mem
+        m[0:8] = bytes([0x11, 0x01, 0x02, 0x00, _N_FMMU, _N_SM, 8, 0x0F])  # type .. port descr.
+        struct.pack_into("<H", m, 0x0008, 0x0000)  # features: no DC
+        m[0x0012:0x0014] = self.eeprom[8:10]  # alias from SII word 4
+        m[0x0140:0x0142] = self.eeprom[0:2]   # PDI control from SII word 0
+        struct.pack_into("<H", m, 0x0110, _DL_LAST)
+        struct.pack_into("<HHH", m, _AL_STATUS, INIT, 0, 0)
+        struct.pack_into("<H", m, _WD_DIVIDER, 2498)  # 100 us per tick
+        struct.pack_into("<H", m, _WD_PDI, 1000)
+        struct.pack_into("<H", m, _WD_PROCESS, 1000)
+        struct.pack_into("<H", m, _EEP_CONTROL, _EEP_READ64)
+        self._watchdog_time()
+
+    @property
+    def al_status(self) -> int:
+        """AL status register: state | 0x10 if the error flag is set."""
+        return self.mem[_AL_STATUS]
+
+    @property
+    def state(self) -> int:
+        """AL state without the error flag."""
+        return self.mem[_AL_STATUS] & 0x0F
+
+    @property
+    def al_code(self) -> int:
+        """AL status code register."""
+        return self.mem[_AL_CODE] | self.mem[_AL_CODE + 1] << 8
+
+    def set_link(self, next_connected: bool) -> None:
+        """DL status: port 1 open with communication when a slave follows on the line."""
+        struct.pack_into("<H", self.mem, 0x0110, _DL_MIDDLE if next_connected else _DL_LAST)
+
+    def fall(self, state: int, code: int) -> None:
+        """The slave's application drops to `state` with the error flag and AL status `code`
+        (a local fault; the watchdog uses it too)."""
+        self._set_status(min(state, self.state), True, code)
+
+    def _set_status(self, state: int, error: bool, code: int) -> None:
+        old = self.mem[_AL_STATUS]
+        new = state | (ERROR if error else 0)
+        struct.pack_into("<HHH", self.mem, _AL_STATUS, new, 0, code)
+        if state == OP and old & 0x0F != OP:
+            self.last_output_s = self.now
+        if new != old and self.listener is not None:
+            self.listener(self, old, new)
+
+    # -- AL control ---------------------------------------------------------------------------
+    def _al_control(self) -> None:
+        value = self.mem[_AL_CONTROL]
+        requested, ack = value & 0x0F, value & ERROR
+        state, error = self.state, bool(self.mem[_AL_STATUS] & ERROR)
+        code = self.al_code
+        if ack:
+            error, code = False, 0
+        elif error and requested > state:
+            return
+        if requested == state:
+            self._set_status(state, error, code)
+        elif requested in (INIT, PRE_OP, SAFE_OP) and requested < state:
+            self._set_status(requested, error, code)
+        elif (state, requested) in ((INIT, PRE_OP), (SAFE_OP, OP)):
+            self._set_status(requested, False, 0)
+        elif (state, requested) == (PRE_OP, SAFE_OP):
+            bad = self._sm_problem()
+            if bad:
+                self._set_status(state, True, bad)
+            else:
+                self._set_status(SAFE_OP, False, 0)
+        else:
+            self._set_status(state, True, 0x0011)
+
+    def _sm_problem(self) -> int:
+        """0 if SM2/SM3 match the PDOs, else the AL status code of the first mismatch."""
+        for n_bytes, sm, start, code in ((self.terminal.output_bytes, 2, OUTPUT_SM_START, 0x001D),
+                                         (self.terminal.input_bytes, 3, INPUT_SM_START, 0x001E)):
+            if not n_bytes:
+                continue
+            phys, length, _, _, activate = struct.unpack_from("<HHBBB", self.mem, _SM0 + 8 * sm)
+            if (phys, length, activate & 1) != (start, n_bytes, 1):
+                return code
+        return 0
+
+    # -- registers ----------------------------------------------------------------------------
+    def physical(self, cmd: int, ado: int, frame: bytearray, off: int, n: int) -> int:
+        """Serve a register datagram (AP*, FP*, B*) for this slave; return the WKC increment."""
+        end = ado + n
+        if end > MEM_SIZE:
+            return 0
+        m = self.mem
+        if cmd in _READS:
+            if cmd == BRD:
+                frame[off:off + n] = (int.from_bytes(frame[off:off + n], "little")
+                                      | int.from_bytes(m[ado:end], "little")).to_bytes(n, "little")
+            else:
+                frame[off:off + n] = m[ado:end]
+            return 1
+        if cmd in _READ_WRITES:
+            old = bytes(m[ado:end])
+            self._write(ado, frame[off:off + n])
+            frame[off:off + n] = old
+            return 3
+        self._write(ado, frame[off:off + n])
+        return 1
+
+    def _write(self, ado: int, data: bytes | bytearray) -> None:
+        end = ado + len(data)
+        m = self.mem
+        kept = [(a, bytes(m[a:b])) for a, b in _READONLY if a < end and ado < b]
+        m[ado:end] = data
+        for a, old in kept:
+            m[a:a + len(old)] = old
+        if ado < 0x0012 and end > 0x0010:
+            self.station = m[0x0010] | m[0x0011] << 8
+        if ado <= _AL_CONTROL < end:
+            self._al_control()
+        if ado < _EEP_CONTROL + 2 and end > _EEP_CONTROL:
+            self._eeprom_command()
+        if ado < _WD_PROCESS + 2 and end > _WD_DIVIDER:
+            self._watchdog_time()
+        if ado < _FMMU0 + 16 * _N_FMMU and end > _FMMU0:
+            self._map_fmmus()
+        if ado < _SM0 + 8 * _N_SM and end > _SM0:
+            self._watchdog_time()
+
+    def _eeprom_command(self) -> None:
+        control = self.mem[_EEP_CONTROL] | self.mem[_EEP_CONTROL + 1] << 8
+        command = control & 0x0700
+        status = _EEP_READ64
+        if command == 0x0100:
+            word = struct.unpack_from("<I", self.mem, _EEP_ADDRESS)[0]
+            chunk = self.eeprom[2 * word:2 * word + 8]
+            self.mem[_EEP_DATA:_EEP_DATA + 8] = chunk + b"\xff" * (8 - len(chunk))
+        elif command:
+            status |= _EEP_CMD_ERROR  # write and reload are not emulated
+        struct.pack_into("<H", self.mem, _EEP_CONTROL, status)
+
+    def _watchdog_time(self) -> None:
+        divider, ticks = (struct.unpack_from("<H", self.mem, a)[0] for a in (_WD_DIVIDER,
+                                                                             _WD_PROCESS))
+        self.watchdog_s = ticks * (divider + 2) * 40e-9
+        sm2_control = self.mem[_SM0 + 16 + 4]
+        self._watchdog_on = bool(self.terminal.output_bytes and ticks and sm2_control & 0x40)
+
+    def _map_fmmus(self) -> None:
+        self.fmmus = []
+        for i in range(_N_FMMU):
+            log, length, _, _, phys, _, kind, active = struct.unpack_from(
+                "<IHBBHBBB", self.mem, _FMMU0 + 16 * i)
+            if active & 1 and length and kind in (1, 2) and phys + length <= MEM_SIZE:
+                self.fmmus.append((log, log + length, phys, kind))
+
+    # -- process data -------------------------------------------------------------------------
+    def logical(self, cmd: int, laddr: int, frame: bytearray, off: int, n: int) -> int:
+        """Serve a logical datagram through the FMMUs; return the WKC increment."""
+        state = self.mem[_AL_STATUS] & 0x0F
+        if state < SAFE_OP:
+            return 0
+        end = laddr + n
+        done = 0
+        m = self.mem
+        for lstart, lend, phys, kind in self.fmmus:
+            if lstart >= end or lend <= laddr:
+                continue
+            a = lstart if lstart > laddr else laddr
+            b = lend if lend < end else end
+            if kind == 1:
+                if cmd != LWR:
+                    frame[off + a - laddr:off + b - laddr] = m[phys + a - lstart:phys + b - lstart]
+                    done |= 1
+            elif cmd != LRD and state == OP:
+                m[phys + a - lstart:phys + b - lstart] = frame[off + a - laddr:off + b - laddr]
+                self.last_output_s = self.now
+                done |= 2
+        return done if cmd == LRW else (1 if done else 0)
+
+    def output_image(self) -> bytes | bytearray:
+        """The outputs as they act on the world: the written image in OP, else the safe state."""
+        if self.mem[_AL_STATUS] & 0x0F == OP:
+            return self.mem[OUTPUT_SM_START:OUTPUT_SM_START + self.terminal.output_bytes]
+        return self.safe_outputs
+
+    def watchdog_deadline(self) -> float | None:
+        """When the process-data watchdog runs out (monotonic s), None if it is not running."""
+        if self._watchdog_on and self.mem[_AL_STATUS] & 0x0F == OP:
+            return self.last_output_s + self.watchdog_s
+        return None
+
+    def check_watchdog(self, now: float) -> bool:
+        """Apply the watchdog at time `now`; True if it ran out now."""
+        deadline = self.watchdog_deadline()
+        if deadline is None or now < deadline:
+            return False
+        self.fall(SAFE_OP, 0x001B)
+        return True

@@ -1,0 +1,142 @@
+"""Fault injection for the emulated segment (tests and demos), counted in process-data frames.
+
+Frame k is the k-th frame with a logical datagram (0-based) since the emulator started. Faults:
+- `lose`: the reply of frame k is not sent (lost on the way back: the slaves did process it), with
+  `probability` per frame and/or for `count` frames from `at`;
+- `pull`: from frame `at` on, slave `slave` (1-based) and all after it are unreachable (a cable
+  pull: nothing passes beyond slave - 1, which returns the frame);
+- `safeop`: at frame `at`, slave `slave` falls to SAFE_OP with the error flag and AL status `code`;
+- `late`: the replies of `count` frames from `at` are sent `delay_us` late.
+On the command line a fault is `KIND:key=value,...`, e.g. `lose:probability=0.001`,
+`lose:at=500,count=20`, `pull:slave=3,at=1000`, `safeop:slave=4,at=1000,code=0x1A`,
+`late:delay_us=1500,at=800,count=3`.
+"""
+
+from __future__ import annotations
+
+import random
+from typing import Annotated, Literal
+
+from pydantic import Field, TypeAdapter, ValidationError
+
+from sim.configfile import StrictModel
+from sim.ethercat.esc import SAFE_OP
+from sim.ethercat.segment import Segment
+
+__all__ = ["Fault", "FaultError", "FaultInjector", "LateReplies", "LoseFrames", "PullCable",
+           "SlaveError", "parse_fault"]
+
+Frame = Annotated[int, Field(ge=0)]
+
+
+class FaultError(ValueError):
+    """A fault specification that cannot be used; the message names the key."""
+
+
+class LoseFrames(StrictModel):
+    """Replies lost: with `probability` per frame, and `count` frames from frame `at`."""
+
+    kind: Literal["lose"] = "lose"
+    probability: Annotated[float, Field(ge=0, le=1)] = 0.0
+    at: Frame | None = None
+    count: Annotated[int, Field(ge=1)] = 1
+
+
+class PullCable(StrictModel):
+    """From frame `at` on, slave `slave` (1-based) and all after it are unreachable."""
+
+    kind: Literal["pull"] = "pull"
+    slave: Annotated[int, Field(ge=1)]
+    at: Frame = 0
+
+
+class SlaveError(StrictModel):
+    """At frame `at`, slave `slave` (1-based) falls to SAFE_OP + error with AL status `code`."""
+
+    kind: Literal["safeop"] = "safeop"
+    slave: Annotated[int, Field(ge=1)]
+    at: Frame = 0
+    code: Annotated[int, Field(ge=0, le=0xFFFF)] = 0x001A
+
+
+class LateReplies(StrictModel):
+    """The replies of `count` frames from frame `at` are sent `delay_us` late."""
+
+    kind: Literal["late"] = "late"
+    delay_us: Annotated[float, Field(gt=0, le=1e6)]
+    at: Frame = 0
+    count: Annotated[int, Field(ge=1)] = 1
+
+
+Fault = Annotated[LoseFrames | PullCable | SlaveError | LateReplies, Field(discriminator="kind")]
+_FAULT = TypeAdapter(Fault)
+
+
+def parse_fault(text: str) -> LoseFrames | PullCable | SlaveError | LateReplies:
+    """`KIND:key=value,...` -> a fault; `FaultError` names the bad part."""
+    kind, _, rest = text.partition(":")
+    data: dict[str, object] = {"kind": kind.strip()}
+    for item in filter(None, (p.strip() for p in rest.split(","))):
+        key, eq, value = item.partition("=")
+        if not eq:
+            raise FaultError(f"fault {text!r}: expected key=value, got {item!r}")
+        try:
+            data[key.strip()] = int(value, 0)
+        except ValueError:
+            try:
+                data[key.strip()] = float(value)
+            except ValueError:
+                raise FaultError(f"fault {text!r}: {key.strip()}: expected a number, "
+                                 f"got {value!r}") from None
+    try:
+        return _FAULT.validate_python(data)
+    except ValidationError as exc:
+        err = exc.errors(include_url=False)[0]
+        where = ".".join(str(p) for p in err["loc"]) or "kind"
+        raise FaultError(f"fault {text!r}: {where}: {err['msg']}") from None
+
+
+class FaultInjector:
+    """Applies `faults` to `segment`, frame by frame; lost frames drawn from `seed`."""
+
+    def __init__(self, faults: list[LoseFrames | PullCable | SlaveError | LateReplies],
+                 segment: Segment, seed: int = 0) -> None:
+        n = len(segment.slaves)
+        for f in faults:
+            if isinstance(f, PullCable | SlaveError) and f.slave > n:
+                raise FaultError(f"fault {f.kind}: slave: expected a position in 1..{n}, "
+                                 f"got {f.slave}")
+        self.faults = faults
+        self.segment = segment
+        self._rng = random.Random(seed)
+        self._lose_p = [f.probability for f in faults if isinstance(f, LoseFrames) and
+                        f.probability > 0]
+        self.applied: list[str] = []
+        self._next = 0  # the first frame index whose starting faults are not applied yet
+
+    def before(self, frame_index: int) -> None:
+        """Apply the faults that start at process-data frames up to `frame_index` (each once)."""
+        first, self._next = self._next, max(self._next, frame_index + 1)
+        for f in self.faults:
+            if not isinstance(f, PullCable | SlaveError) or not first <= f.at <= frame_index:
+                continue
+            if isinstance(f, PullCable):
+                self.segment.pull_cable(f.slave - 1)
+                self.applied.append(f"pull before slave {f.slave} at frame {frame_index}")
+            else:
+                self.segment.slaves[f.slave - 1].fall(SAFE_OP, f.code)
+                self.applied.append(f"slave {f.slave} to SAFE_OP + error 0x{f.code:04X} at "
+                                    f"frame {frame_index}")
+
+    def lose(self, frame_index: int) -> bool:
+        """True if the reply of process-data frame `frame_index` is lost."""
+        for f in self.faults:
+            if isinstance(f, LoseFrames) and f.at is not None and \
+                    f.at <= frame_index < f.at + f.count:
+                return True
+        return any(self._rng.random() < p for p in self._lose_p)
+
+    def delay_s(self, frame_index: int) -> float:
+        """How late the reply of process-data frame `frame_index` is sent, s."""
+        return sum(f.delay_us * 1e-6 for f in self.faults if isinstance(f, LateReplies)
+                   and f.at <= frame_index < f.at + f.count)
