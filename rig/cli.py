@@ -14,7 +14,7 @@ from typing import Annotated
 
 import typer
 
-from rig import cli_simulate
+from rig import cli_bus, cli_simulate
 
 __all__ = ["app", "main"]
 
@@ -27,6 +27,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 app.add_typer(cli_simulate.app, name="simulate")
+app.add_typer(cli_bus.app, name="bus")
 
 
 def _print_version(value: bool) -> None:

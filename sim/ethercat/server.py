@@ -126,7 +126,8 @@ def _loop(sock: socket.socket, poller: select.poll, segment: Segment, binding: P
         for s in segment.check_watchdogs(now):
             events.emit("watchdog", slave=s.position + 1, name=s.terminal.name,
                         since_output_s=now - s.last_output_s, drive_v=binding.current_drive_v())
-    events.emit("stopped", **stats.summary(), plant_steps=binding.steps)
+    events.emit("stopped", **stats.summary(), plant_steps=binding.steps,
+                drive_v=binding.current_drive_v())
     return stats
 
 
