@@ -79,7 +79,8 @@ def _response(x: NDArray[np.complex128], ok: NDArray[np.bool_] | None = None) ->
 def _curve(c: Curve) -> dict[str, Any]:
     return {"beta": c.beta, **_response(c.harmonic, c.converged), "regime": c.regime.tolist(),
             "converged": c.converged.tolist(), "residual": c.residual.tolist(),
-            "stuck_fraction": c.stuck_fraction.tolist()}
+            "stuck_fraction": c.stuck_fraction.tolist(),
+            "stops_per_cycle": c.stops_per_cycle.tolist()}
 
 
 def _regime_counts(regime: NDArray[np.str_], converged: NDArray[np.bool_]) -> str:

@@ -189,6 +189,7 @@ class Curve:
     converged: NDArray[np.bool_]
     residual: NDArray[np.float64]
     stuck_fraction: NDArray[np.float64]
+    stops_per_cycle: NDArray[np.int_]
 
     @property
     def non_converged(self) -> int:
@@ -199,7 +200,8 @@ class Curve:
 def _curves(sw: Sweep, dof: int) -> tuple[Curve, ...]:
     return tuple(Curve(float(b), np.asarray(sw.harmonic[i, :, dof]), np.asarray(sw.regime[i]),
                        np.asarray(sw.converged[i]), np.asarray(sw.residual[i]),
-                       np.asarray(sw.stuck_fraction[i])) for i, b in enumerate(sw.beta))
+                       np.asarray(sw.stuck_fraction[i]), np.asarray(sw.stops_per_cycle[i]))
+                 for i, b in enumerate(sw.beta))
 
 
 @dataclass(frozen=True)

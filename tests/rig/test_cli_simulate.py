@@ -175,18 +175,19 @@ def test_transmissibility_of_the_damaged_system(tmp_path):
 # ----- damage -----------------------------------------------------------------------------------
 
 def test_damage_schema_and_limits(tmp_path):
-    data = ok_json(tmp_path, "simulate", "damage", CONN1, "--beta", "1e-4", "1", "1000", "--rho",
-                   "0.05:4:80", "--uniform")
-    assert data["beta"] == [1e-4, 1.0, 1000.0]
-    assert len(data["error"]) == len(data["normalized_error"]) == 3
+    data = ok_json(tmp_path, "simulate", "damage", CONN1, "--beta", "0", "1e-4", "1", "1000",
+                   "--rho", "0.05:4:80", "--uniform")
+    assert data["beta"] == [0.0, 1e-4, 1.0, 1000.0]
+    assert len(data["error"]) == len(data["normalized_error"]) == 4
     assert data["frictionless"]["normalized_error"] == 1.0
     fully = data["fully_stuck"]
     frictionless = data["frictionless"]["error"]
     assert fully["normalized_error"] == pytest.approx(fully["error"] / frictionless)
     norm = data["normalized_error"]
-    assert norm[0] == pytest.approx(1.0, abs=0.01)  # beta -> 0: the frictionless error
-    assert norm[2] == pytest.approx(fully["normalized_error"], rel=1e-6)  # beyond beta_lim
-    assert data["non_converged"] == [0, 0, 0]
+    assert norm[0] == pytest.approx(1.0, rel=1e-9)  # beta = 0 is the frictionless system
+    assert norm[1] == pytest.approx(1.0, abs=0.01)  # beta -> 0: the frictionless error
+    assert norm[3] == pytest.approx(fully["normalized_error"], rel=1e-6)  # beyond beta_lim
+    assert data["non_converged"] == [0, 0, 0, 0]
     assert data["band"] == pytest.approx([0.05, 4.0])
     assert data["units"]["error"] == "x k / Q0"
 
@@ -200,6 +201,36 @@ def test_damage_plot_csv_and_difference(tmp_path):
     assert [r["case"] for r in rows] == ["frictionless", "frictional", "frictional", "fully_stuck"]
     assert (tmp_path / "d.png").read_bytes()[:8] == PNG_SIGNATURE
     assert "|X_S - X_D| db" in result.stdout
+
+
+# ----- contact on the driven mass: no fully-stuck system --------------------------------------
+
+DEN_HARTOG = """\
+name: den-hartog
+physical:
+  masses: [2.0]
+  k: [800.0]
+  c: [4.0]
+  contact: 1
+  driven: 1
+  reference: {mass: 2.0, stiffness: 800.0}
+damage:
+  scale: [{element: 1, c_factor: 0.5}]
+"""
+
+
+def test_contact_on_the_driven_mass(tmp_path):
+    path = tmp_path / "den-hartog.yaml"
+    path.write_text(DEN_HARTOG)
+    modal = ok_json(tmp_path, "simulate", "modal", path)
+    assert modal["safe"]["fully_stuck"] is None
+    assert modal["safe"]["frictionless"]["damping_ratios"] == pytest.approx([0.05])  # c/2sqrt(mk)
+    curve = ok_json(tmp_path, "simulate", "transmissibility", path, "--beta", "0.1", "--rho",
+                    "0.5", "2.0")
+    assert curve["fully_stuck"] is None and all(curve["curves"][0]["converged"])
+    damage = ok_json(tmp_path, "simulate", "damage", path, "--beta", "0", "--rho", "0.5:2:20")
+    assert damage["fully_stuck"] is None
+    assert damage["normalized_error"] == pytest.approx([1.0], rel=1e-9)
 
 
 # ----- regimes ----------------------------------------------------------------------------------
