@@ -9,7 +9,10 @@ with outputs, outputs at their safe state, one priming exchange. OP is requested
 Per cycle (`exchange`): the drive is encoded (saturated to the DAC's range) into the DAC's output
 image before the frame is sent; `receive_processdata` waits at most `receive_timeout_us` (below
 the period); the working counter is compared with the expected one; inputs are decoded with the
-calibration, the encoder's counter unwrapped. A lost frame or a working-counter error gives
+calibration, the encoder's counter unwrapped. SOEM on Linux waits in `recv` with a receive timeout
+the kernel rounds up to one tick (1-10 ms): a reply later than `receive_timeout_us` but within
+that tick is still taken (fresh data, counted in `stats.late_replies`; the loop sees the overrun
+as lateness), a later one is a lost frame. A lost frame or a working-counter error gives
 `ok=False` with the last good values and the count of consecutive bad cycles; more than
 `max_bad_cycles` in a row raise `BackendError`. The AL states are read beside the cycle - every
 `state_check_cycles` cycles and on a working-counter error - and a slave out of OP raises
@@ -21,6 +24,7 @@ calibration, the encoder's counter unwrapped. A lost frame or a working-counter 
 from __future__ import annotations
 
 import struct
+import time
 from dataclasses import dataclass
 
 from rig.backends.base import BackendError, BackendInfo, Sample
@@ -48,12 +52,13 @@ class BusMismatch(BackendError):
 
 @dataclass
 class BusStats:
-    """What the bus did in this run: cycles exchanged, frames lost, working-counter errors, AL
-    state reads beside the cycle."""
+    """What the bus did in this run: cycles exchanged, frames lost, working-counter errors, late
+    replies, AL state reads beside the cycle."""
 
     cycles: int = 0
     lost_frames: int = 0
     wkc_errors: int = 0
+    late_replies: int = 0  # good replies that took longer than receive_timeout_us
     state_checks: int = 0
 
 
@@ -158,6 +163,7 @@ class EthercatBackend:
         self._safe_count = cfg.signals.drive.count(0.0)
         self._write_safe_outputs(master)
         self._expected_wkc = master.expected_wkc
+        self._timeout_s = cfg.receive_timeout_us * 1e-6
         self._counter_span = None
         if cfg.signals.displacement.counter:
             lo, hi = cfg.signals.displacement.type_range()
@@ -212,12 +218,15 @@ class EthercatBackend:
         if not self._in_op:
             self._go_op()
         self._encode(self._drive.spec.count(drive_v))
+        t0 = time.perf_counter()
         m.send_processdata()  # type: ignore[attr-defined]
         wkc = m.receive_processdata(self.config.receive_timeout_us)  # type: ignore[attr-defined]
         st = self.stats
         st.cycles += 1
         sample = self._sample
         if wkc == self._expected_wkc:
+            if time.perf_counter() - t0 > self._timeout_s:
+                st.late_replies += 1
             self._decode()
             sample.force_n, sample.displacement_m = self._last
             sample.ok = True
