@@ -32,9 +32,9 @@ from typing import Annotated, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from pydantic import Field, ValidationError
+from pydantic import Field, ValidationError, model_validator
 
-from sim.configfile import StrictModel
+from sim.configfile import KeyProblems, StrictModel
 
 __all__ = [
     "ControlConfig",
@@ -79,7 +79,16 @@ class ControlConfig(StrictModel):
     correction_time_windows: NonNegative = 0.0  # time constant of the correction, in windows
     max_correction_db_per_s: Positive = 40.0
     drive_limit_v: Positive = 10.0            # the controller never asks for more amplitude, V
+    quality_band_hz: tuple[NonNegative, NonNegative] = (1.0, 10.0)  # where quality is measured
     learning: LearningConfig = LearningConfig()
+
+    @model_validator(mode="after")
+    def _band_ordered(self) -> ControlConfig:
+        lo, hi = self.quality_band_hz
+        if not lo < hi:
+            raise KeyProblems([(("quality_band_hz",), "expected [low, high] with low < high (Hz)",
+                                list(self.quality_band_hz))])
+        return self
 
 
 class ForceController:

@@ -297,7 +297,8 @@ class Excitation:
     (level x fade), `drive_amplitude_v`; `force_amplitude_n` is the tracking filter's estimate up to
     the force just passed (causal, lag half a window). `done` turns True (and `step` returns 0 V)
     once the chirp and its fade-out are over; `duration_s` is their length. No allocation, logging
-    or I/O per call; the loop owns the limits and the ramp to zero.
+    or I/O per call; the loop owns the limits and the ramp to zero. `control_quality_db()` gives
+    the run's (max, RMS) deviation for the stop record.
     """
 
     def __init__(self, chirp: ChirpConfig, control: ControlConfig, level_n: float, cycle_s: float,
@@ -311,6 +312,7 @@ class Excitation:
                                      cycle_s)
         self.controller = ForceController(control, cycle_s, feedforward)
         self.duration_s = self.chirp.total_s
+        self._band_lo, self._band_hi = control.quality_band_hz
         self.reset()
 
     def reset(self) -> None:
@@ -325,6 +327,11 @@ class Excitation:
         self._started = False
         self._command_phase = 0.0
         self._command_reference = 0.0
+        self._command_freq = 0.0
+        self._command_target = 0.0
+        self._quality_max_db = 0.0
+        self._quality_sum_sq = 0.0
+        self._quality_count = 0
 
     def step(self, force_n: float) -> float:
         """This cycle's measured force (N) -> the next drive command (V)."""
@@ -333,7 +340,14 @@ class Excitation:
         filt = self.filter
         if self._started:
             filt.update(self._command_phase, force_n, self._command_reference)
-            self.force_amplitude_n = filt.amplitude
+            amp = self.force_amplitude_n = filt.amplitude
+            if (self._band_lo <= self._command_freq <= self._band_hi and filt.valid
+                    and amp > 0.0 and self._command_target == self.level_n):
+                dev = 20.0 * math.log10(amp / self.level_n)
+                self._quality_sum_sq += dev * dev
+                self._quality_count += 1
+                if abs(dev) > self._quality_max_db:
+                    self._quality_max_db = abs(dev)
         self._started = True
         chirp = self.chirp
         chirp.advance()
@@ -354,7 +368,18 @@ class Excitation:
         self.drive_v = drive
         self._command_phase = chirp.phase_rad
         self._command_reference = ctrl.normalized_n
+        self._command_freq = chirp.freq_hz
+        self._command_target = target
         return drive
+
+    def control_quality_db(self) -> tuple[float, float]:
+        """(max |deviation|, RMS deviation) in dB of the force amplitude from the level so far,
+        over the cycles at full level inside `quality_band_hz` with a valid estimate: the causal
+        estimate the loop records, sample by sample (`rig.control.control_quality` on the
+        recorded arrays agrees up to their one-row offset). (nan, nan) before the band."""
+        if self._quality_count == 0:
+            return (math.nan, math.nan)
+        return (self._quality_max_db, math.sqrt(self._quality_sum_sq / self._quality_count))
 
 
 def _require_cycle(cycle_s: float) -> None:

@@ -37,6 +37,7 @@ CYCLE_S = 1e-3
     ("learning:\n  memory: 0\n", r"<c>:2: learning.memory: Input should be greater than or equal"),
     ("learning:\n  resolution: 0.01\n", r"<c>:2: learning.resolution: unknown key"),
     ("drive_limit: 5\n", r"<c>:1: drive_limit: unknown key"),
+    ("quality_band_hz: [5, 2]\n", r"<c>:1: quality_band_hz: expected \[low, high\] with low <"),
 ])
 def test_control_config_rejects_bad_input(text: str, match: str) -> None:
     with pytest.raises(ConfigError, match=match):

@@ -3,6 +3,7 @@ and a second (vectorized) implementation, and Excitation on plants whose answer 
 
 from __future__ import annotations
 
+import math
 import tracemalloc
 from collections.abc import Callable
 
@@ -16,6 +17,7 @@ from rig.excitation import (
     Excitation,
     ExcitationError,
     TrackingFilter,
+    control_quality,
     tracked_amplitude,
 )
 from sim.configfile import ConfigError, parse_model
@@ -214,15 +216,19 @@ def _drive(ex: Excitation, plant: Callable[[float], float]) -> dict[str, np.ndar
 
 
 def test_excitation_holds_a_pure_gain_plant_exactly_whatever_the_initial_guess() -> None:
-    """Force = 37 N/V x drive (3.7x the initial guess): once the fade-in is over (the causal
-    estimate lags a ramping target) the estimate-and-invert law holds the level to round-off."""
-    chirp = ChirpConfig(f_start_hz=0.0, f_stop_hz=10.0, duration_s=40.0, fade_in_s=5.0)
-    ex = Excitation(chirp, ControlConfig(initial_drive_v_per_n=0.1), 7.0, CYCLE_S)
+    """Force = 37 N/V x drive (3.7x the initial guess): the estimate is valid once a whole period
+    is stored (2.8 s), the correction jumps 11 dB at 40 dB/s and a window later (< 1.5 s) the
+    estimate-and-invert law holds the level to round-off, from 2 Hz (8 s) on for sure."""
+    chirp = ChirpConfig(f_start_hz=0.0, f_stop_hz=10.0, duration_s=40.0, fade_in_s=2.0)
+    control = ControlConfig(initial_drive_v_per_n=0.1, quality_band_hz=(2.0, 10.0))
+    ex = Excitation(chirp, control, 7.0, CYCLE_S)
     rec = _drive(ex, lambda u: 37.0 * u)
-    band = (rec["time_s"] >= chirp.fade_in_s + 1.0) & (rec["time_s"] <= chirp.duration_s)
+    band = (rec["freq_hz"] >= 2.0) & (rec["time_s"] <= chirp.duration_s)
     db = 20 * np.log10(rec["amplitude_n"][band] / rec["target_n"][band])
     assert np.max(np.abs(db)) < 5e-3
     np.testing.assert_allclose(rec["drive_amp_v"][band], 7.0 / 37.0, rtol=2e-4)
+    q_max, q_rms = ex.control_quality_db()
+    assert q_max < 5e-3 and q_rms < q_max
     assert ex.duration_s == pytest.approx(42.0)
     assert len(rec["time_s"]) == round(42.0 / CYCLE_S)
     assert ex.step(1.0) == 0.0 and ex.done
@@ -319,3 +325,21 @@ def test_step_allocates_nothing_that_survives_and_returns_plain_floats() -> None
     finally:
         tracemalloc.stop()
     assert after - before < 1024
+
+
+def test_online_quality_agrees_with_control_quality_on_the_recorded_rows() -> None:
+    """A plant with a force drop-out and no feedforward: visible errors, the same two ways."""
+    chirp = ChirpConfig(duration_s=40.0, fade_in_s=2.0)
+    ex = Excitation(chirp, ControlConfig(), 2.0, CYCLE_S)
+    assert all(math.isnan(x) for x in ex.control_quality_db())
+    def plant(u: float) -> float:
+        return 10.0 * u / (1 + 0.8 * math.exp(-(((ex.chirp_freq_hz - 3) / 0.1) ** 2)))
+
+    rec = _drive(ex, plant)
+    # the loop's row k: the state that produced drive k, and the estimate up to force k - 1
+    q = control_quality(rec["freq_hz"][:-1], np.maximum(rec["amplitude_n"][1:], 1e-12),
+                        rec["target_n"][:-1])
+    q_max, q_rms = ex.control_quality_db()
+    assert q.max_abs_db > 0.1
+    assert q_max == pytest.approx(q.max_abs_db, rel=1e-3)
+    assert q_rms == pytest.approx(q.rms_db, rel=1e-2)
