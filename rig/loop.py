@@ -42,6 +42,7 @@ from rig.channels import CHANNELS, COLUMN, Channel
 from rig.ring import RingBuffer
 from rig.sinks import Sink, SinkThread, describe_error
 from rig.timing import (
+    LOOP_PRIORITY,
     LatenessHistogram,
     LatenessSummary,
     Pacer,
@@ -194,7 +195,7 @@ class _Loop:
     def run(self) -> None:
         """Prime, cycle until a stop, ramp down, close the backend."""
         if self.realtime:
-            self.thread = realtime_thread(cpu=loop_cpu())
+            self.thread = realtime_thread(LOOP_PRIORITY, cpu=loop_cpu())
         try:
             self.backend.exchange(0.0)  # priming exchange, as in simple_test.c
             self._cycles()
@@ -302,6 +303,9 @@ class _Loop:
                               f"(the ring holds {ring.high_water} before the ramp's reserve)")
             return
         while ring.near_full() and self.request.reason is None:
+            if self.stop is not None and self.stop.is_set():
+                self.request.abort("stop requested")
+                return
             ring.call_readers()
             time.sleep(0.0005)
 
@@ -335,7 +339,7 @@ def run_once(backend: Backend, stimulus: Stimulus, recorder: Sink | None, *, lim
     threads = [SinkThread(s, ring.reader(s.name, lossless=s.lossless), pacer, request.fail,
                           max_block_rows=_BLOCK_ROWS_REALTIME if realtime else _BLOCK_ROWS_VIRTUAL,
                           window_budget_ns=round(_WINDOW_FRACTION * period_s * 1e9),
-                          avoid_cpu=cpu)
+                          realtime=realtime, loop_cpu=cpu)
                for s in all_sinks]
     loop_thread = threading.Thread(target=loop.run, name="rig-loop", daemon=True)
     with frozen_gc(), _sigint_stops(request):

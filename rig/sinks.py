@@ -7,7 +7,9 @@ can close its file). An exception in `consume` or `flush` ends the run: the thre
 reader (the loop no longer waits for it), stores the error and asks the loop to stop.
 
 In real time, every block of work waits for a window in which the loop sleeps (`Pacer.window`):
-the sink then holds the interpreter only while the loop does not need it.
+the sink then holds the interpreter only while the loop does not need it. The sink threads also get
+SCHED_FIFO (below the loop's priority) and keep off the loop's CPU where permitted: a sink thread
+that another process preempts while it holds the GIL would hold up the loop for a time slice.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 
 from rig.ring import RingReader
-from rig.timing import other_cpus
+from rig.timing import SINK_PRIORITY, other_cpus, realtime_thread
 
 if TYPE_CHECKING:
     from rig.loop import RunResult, StartRecord
@@ -66,7 +68,7 @@ class SinkThread(threading.Thread):
 
     def __init__(self, sink: Sink, reader: RingReader, pacer: Pacer | VirtualPacer,
                  on_failure: Callable[[str], None], *, max_block_rows: int,
-                 window_budget_ns: int, avoid_cpu: int | None) -> None:
+                 window_budget_ns: int, realtime: bool, loop_cpu: int | None) -> None:
         super().__init__(name=f"rig-sink-{sink.name}", daemon=True)
         self.sink = sink
         self.reader = reader
@@ -75,7 +77,8 @@ class SinkThread(threading.Thread):
         self._on_failure = on_failure
         self._max_block_rows = max_block_rows
         self._budget_ns = window_budget_ns
-        self._avoid_cpu = avoid_cpu
+        self._realtime = realtime
+        self._loop_cpu = loop_cpu
         self._final = False
         self._next_flush = 0.0
 
@@ -87,7 +90,9 @@ class SinkThread(threading.Thread):
     def run(self) -> None:
         """Take blocks every BLOCK_S (sooner when called), flush every FLUSH_S, in the loop's
         idle windows."""
-        other_cpus(self._avoid_cpu)
+        if self._realtime:  # not preempted by other processes while it holds the GIL
+            realtime_thread(SINK_PRIORITY)
+        other_cpus(self._loop_cpu)
         self._next_flush = time.monotonic() + FLUSH_S
         try:
             while True:

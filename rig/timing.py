@@ -10,7 +10,8 @@ a Python loop hold 1 kHz.
 - `LatenessHistogram`: 1 us bins, p50/p99/max and the fraction within the tolerance (200 us).
 - `frozen_gc()`: garbage collection frozen and disabled for the run (no collector pause in a cycle).
 - `realtime_thread()`: for the loop thread: SCHED_FIFO, pinned to one CPU, 1 ns timer slack, each
-  only when the OS permits; `ThreadSetup` says what was granted.
+  only when the OS permits; `ThreadSetup` says what was granted. The sink threads get SCHED_FIFO at
+  a lower priority, off the loop's CPU (`other_cpus`).
 
 Why the window: CPython runs one thread at a time (the GIL) and h5py holds it through each HDF5
 call (50-500 us measured here). A sink thread that starts such a call just before the loop wakes
@@ -39,6 +40,8 @@ _BUSY = 0                 # `next_wake_ns` while the loop does a cycle's work
 _CYCLE_WORK_NS = 50_000   # what a cycle's work takes, about (exchange, checks, step, ring)
 _WINDOW_GIVE_UP_NS = 20_000_000  # a sink waits at most 20 ms for a window, then works anyway
 _PR_SET_TIMERSLACK = 29   # prctl(2)
+LOOP_PRIORITY = 80        # SCHED_FIFO priority of the loop thread
+SINK_PRIORITY = 70        # and of the sink threads, below it
 
 
 class TimingError(ValueError):
@@ -201,7 +204,7 @@ def loop_cpu() -> int | None:
     return max(allowed) if len(allowed) >= 2 else None
 
 
-def realtime_thread(priority: int = 80, cpu: int | None = None) -> ThreadSetup:
+def realtime_thread(priority: int, cpu: int | None = None) -> ThreadSetup:
     """Give the calling thread SCHED_FIFO `priority`, pin it to `cpu` and set a 1 ns timer slack,
     each where permitted (Linux; these are per-thread and end with the thread)."""
     notes = []
