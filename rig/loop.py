@@ -127,7 +127,7 @@ class RunResult:
     status: Literal["complete", "aborted"]
     reason: str
     cycles: int                      # rows produced, ramp included
-    ramp_start_cycle: int            # first row of the ramp-down
+    ramp_start_cycle: int            # first row of the ramp-down (-1: none, the backend failed)
     bad_cycles: int                  # cycles whose inputs were not fresh
     max_consecutive_bad_cycles: int
     rows_dropped: int                # rows the ring refused (a stalled lossless sink in the ramp)

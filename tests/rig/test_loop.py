@@ -238,6 +238,7 @@ def test_a_backend_fault_ends_the_run_without_ramp_and_closes_the_backend() -> N
     result, backend, cap = run(FaultAt(101))
     assert result.end_status == "aborted: backend fault: BackendError: link lost"
     assert result.cycles == len(cap.rows) == 99  # the priming exchange + 99 cycles succeeded
+    assert result.ramp_start_cycle == -1  # no ramp through a dead backend
     assert backend.closes == 1 and cap.result is result
 
 
