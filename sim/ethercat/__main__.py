@@ -2,7 +2,8 @@
 
     python -m sim.ethercat --iface ecs0 --bus configs/rig/reference.yaml \
         [--plant configs/plant/pantograph.yaml --scenario safe --seed 0] \
-        [--slaves EK1100,EL3356,EL4132] [--fault lose:probability=0.001 ...] [--events FILE]
+        [--slaves EK1100,EL3356,EL4132] [--fault lose:probability=0.001 ...] [--events FILE] \
+        [--realtime 50]
 
 Without `--plant` a static linear stand-in (`LinearPlant`) is bound. `--slaves` emulates another
 line than the file's (names from the terminal catalogue) to show a master refusing it. Events are
@@ -12,6 +13,7 @@ JSON lines on stdout (or FILE). SIGTERM or SIGINT stops it; exit 0, or 2 for bad
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 from pathlib import Path
@@ -36,6 +38,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--slaves", help="comma-separated terminal names to emulate instead of the "
                    "bus file's slaves")
     p.add_argument("--fault", action="append", default=[], help="KIND:key=value,... (repeatable)")
+    p.add_argument("--realtime", type=int, metavar="PRIORITY", help="run with SCHED_FIFO at "
+                   "this priority (1-99, root)")
     p.add_argument("--events", type=Path, help="write the JSON-lines events here (default: "
                    "stdout)")
     return p
@@ -82,6 +86,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if binding.unbound:
         events.emit("unbound", signals=binding.unbound)
+    if args.realtime is not None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.realtime))
+        except (OSError, ValueError) as exc:
+            print(f"error: --realtime {args.realtime}: {exc}", file=sys.stderr)
+            return 2
     stop = []
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.append(True))

@@ -1,0 +1,190 @@
+"""The emulated EtherCAT segment: emulator cost per frame, and the master's cycle over veth.
+
+    python benchmarks/ethercat.py [--seconds 60] [--rates 1000,2000,4000] [--rate-seconds 5] \
+        [--realtime 50]
+
+Prints JSON:
+- `emulator`: us per process-data frame for the reference segment (4 slaves), in process (no
+  socket): the segment alone, with the binding and its linear plant, against a baseline measured in
+  the same run (walking the frame's datagrams without serving them), with their ratio;
+- `cycle_1khz` (root: a veth pair and the emulator as a subprocess): `--seconds` at 1 kHz paced by
+  `rig.timing.Pacer` with `rig.backends.ethercat`: cycles, lost frames, working-counter errors,
+  late replies, lateness p50/p99/max and round trip (send + receive) p50/p99, us;
+- `rates`: `--rate-seconds` at each rate; `highest_rate_without_loss_hz`: the highest with no lost
+  frame, no working-counter error and p99 lateness below a quarter period.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import struct
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from rig.backends.ethercat import EthercatBackend  # noqa: E402
+from rig.bus_config import load_bus  # noqa: E402
+from rig.timing import Pacer  # noqa: E402
+from sim.ethercat.binding import LinearPlant, ProcessBinding  # noqa: E402
+from sim.ethercat.esc import SlaveController  # noqa: E402
+from sim.ethercat.frames import APWR, BWR, FPWR, LRW, build_frame, datagrams  # noqa: E402
+from sim.ethercat.link import veth_down, veth_up  # noqa: E402
+from sim.ethercat.segment import Segment  # noqa: E402
+from sim.ethercat.segment_config import load_segment  # noqa: E402
+from sim.ethercat.sii import INPUT_SM_START, OUTPUT_SM_START  # noqa: E402
+from sim.ethercat.terminals import terminal_for  # noqa: E402
+
+BUS = ROOT / "configs/rig/reference.yaml"
+
+
+def _configured_segment() -> tuple[Segment, int]:
+    """The reference segment in OP with station addresses, SMs and FMMUs as SOEM programs them
+    (all outputs, then all inputs, in the logical image); return it and the image size."""
+    config = load_segment(BUS)
+    seg = Segment([SlaveController(terminal_for(s.vendor_id, s.product_code), i)
+                   for i, s in enumerate(config.slaves)])
+
+    def send(cmd: int, address: int, data: bytes) -> None:
+        frame = build_frame([(cmd, 0, address, data)])
+        seg.process(frame, len(frame), 0.0)
+
+    log, fmmus = 0, {i: b"" for i in range(len(seg.slaves))}
+    for attr, phys, kind in (("output_bytes", OUTPUT_SM_START, 2),
+                             ("input_bytes", INPUT_SM_START, 1)):
+        for i, s in enumerate(seg.slaves):
+            if n := getattr(s.terminal, attr):
+                fmmus[i] += struct.pack("<IHBBHBBBxxx", log, n, 0, 7, phys, 0, kind, 1)
+                log += n
+    for i, s in enumerate(seg.slaves):
+        send(APWR, ((-i) & 0xFFFF) | 0x0010 << 16, struct.pack("<H", 0x1001 + i))
+        t = s.terminal
+        sm = struct.pack("<HHBBBBHHBBBB", OUTPUT_SM_START, t.output_bytes, 0x64, 0,
+                         int(t.output_bytes > 0), 0, INPUT_SM_START, t.input_bytes, 0x20, 0,
+                         int(t.input_bytes > 0), 0)
+        send(FPWR, s.station | 0x0810 << 16, sm)
+        if fmmus[i]:
+            send(FPWR, s.station | 0x0600 << 16, fmmus[i])
+    for state in (2, 4, 8):
+        send(BWR, 0x0120 << 16, struct.pack("<H", state))
+    return seg, log
+
+
+def _per_frame_us(fn, n: int) -> float:
+    best = float("inf")
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / n * 1e6)
+    return best
+
+
+def emulator_cost(n: int = 20000) -> dict[str, float]:
+    """In-process us per LRW frame of the reference segment (SOEM's image: 20 bytes)."""
+    seg, size = _configured_segment()
+    assert all(s.state == 8 for s in seg.slaves), "segment not in OP"
+    binding = ProcessBinding(load_segment(BUS), seg.slaves, LinearPlant())
+    frame = build_frame([(LRW, 0, 0, bytes(size))])
+    length = len(frame)
+
+    def baseline() -> None:
+        for _ in datagrams(frame, length):
+            pass
+
+    def segment_only() -> None:
+        frame[length - 2:length] = b"\x00\x00"
+        seg.process(frame, length, 0.0)
+
+    def with_plant() -> None:
+        segment_only()
+        binding.step()
+
+    base = _per_frame_us(baseline, n)
+    seg_us = _per_frame_us(segment_only, n)
+    plant_us = _per_frame_us(with_plant, n)
+    return {"baseline_walk_us": base, "segment_us": seg_us, "segment_and_binding_us": plant_us,
+            "segment_ratio_to_baseline": seg_us / base, "target_us": 50.0}
+
+
+def _cycle(backend: EthercatBackend, rate_hz: float, seconds: float) -> dict[str, float]:
+    n = int(rate_hz * seconds)
+    pacer = Pacer(1.0 / rate_hz, spin_s=min(200e-6, 0.25 / rate_hz))
+    late = np.empty(n)
+    rtt = np.empty(n)
+    st0 = (backend.stats.lost_frames, backend.stats.wkc_errors, backend.stats.late_replies)
+    pacer.start()
+    for k in range(n):
+        late[k] = pacer.wait(k) * 1e-3
+        t0 = time.perf_counter()
+        backend.exchange(0.5)
+        rtt[k] = (time.perf_counter() - t0) * 1e6
+    st = backend.stats
+    return {"rate_hz": rate_hz, "cycles": n, "lost_frames": st.lost_frames - st0[0],
+            "wkc_errors": st.wkc_errors - st0[1], "late_replies": st.late_replies - st0[2],
+            "lateness_us_p50": float(np.percentile(late, 50)),
+            "lateness_us_p99": float(np.percentile(late, 99)), "lateness_us_max": float(late.max()),
+            "round_trip_us_p50": float(np.percentile(rtt, 50)),
+            "round_trip_us_p99": float(np.percentile(rtt, 99))}
+
+
+def over_veth(seconds: float, rates: list[float], rate_seconds: float,
+              realtime: int | None) -> dict[str, object]:
+    """The master's cycle against the emulator subprocess on a veth pair made for the run."""
+    tag = os.getpid() % 100000
+    master, emulator = f"ecm{tag}b", f"ecs{tag}b"
+    veth_up(master, emulator)
+    rt = [] if realtime is None else ["--realtime", str(realtime)]
+    proc = subprocess.Popen([sys.executable, "-m", "sim.ethercat", "--iface", emulator, "--bus",
+                             str(BUS), *rt], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    if realtime is not None:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(realtime))
+    try:
+        proc.stdout.readline()  # "ready"
+        out: dict[str, object] = {}
+        backend = EthercatBackend(load_bus(BUS), interface=master)
+        backend.open()
+        try:
+            out["cycle_1khz"] = _cycle(backend, 1000.0, seconds)
+            results = [_cycle(backend, r, rate_seconds) for r in rates]
+        finally:
+            backend.close()
+        out["rates"] = results
+        held = [r["rate_hz"] for r in results if r["lost_frames"] == 0 and r["wkc_errors"] == 0
+                and r["lateness_us_p99"] < 0.25e6 / r["rate_hz"]]
+        out["highest_rate_without_loss_hz"] = max(held) if held else None
+        return out
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=10)
+        veth_down(master)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--seconds", type=float, default=60.0)
+    p.add_argument("--rates", default="1000,2000,4000")
+    p.add_argument("--rate-seconds", type=float, default=5.0)
+    p.add_argument("--realtime", type=int, metavar="PRIORITY",
+                   help="SCHED_FIFO for the master and the emulator (root)")
+    args = p.parse_args()
+    result: dict[str, object] = {"emulator": emulator_cost()}
+    if os.geteuid() == 0:
+        result.update(over_veth(args.seconds, [float(r) for r in args.rates.split(",")],
+                                args.rate_seconds, args.realtime))
+        result["realtime_priority"] = args.realtime
+    else:
+        result["cycle_1khz"] = "skipped: a veth pair needs root"
+    print(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
