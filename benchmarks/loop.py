@@ -9,6 +9,8 @@ Prints one JSON object:
   Target (issue 3): within_200us >= 0.999 and late_by_period == 0. `steal_s` is the CPU time the
   hypervisor took from this VM during the run (/proc/stat) and `load_1min` the load average before
   it: lateness beyond a period on an otherwise idle loop comes from there, not from the process.
+  `realtime_unrecorded` is the same run without the recorder, measured in the same invocation: the
+  baseline that tells what the recorder costs against what the machine does.
 - `virtual`: cycles/s of `--virtual-s` simulated seconds through `run_once` (with and without the
   recorder) against a bare loop (`exchange` + `step` only, same fakes) measured in the same run;
   `overhead_us_per_cycle` is what the loop adds per cycle.
@@ -65,6 +67,24 @@ def timed_run(folder: Path, name: str, *, duration_s: float, realtime: bool,
     return time.perf_counter() - t0, result
 
 
+def realtime_part(folder: Path, name: str, seconds: float, record: bool) -> dict[str, object]:
+    """One real-time run and its lateness summary, with the steal and load around it."""
+    load_1min, steal_before = os.getloadavg()[0], steal_s()
+    _, rt = timed_run(folder, name, duration_s=seconds, realtime=True, record=record)
+    stolen = steal_s() - steal_before
+    lat = rt.lateness
+    return {
+        "seconds": seconds, "recorder": record, "status": rt.end_status, "cycles": lat.cycles,
+        "p50_us": round(lat.p50_s * 1e6, 1), "p99_us": round(lat.p99_s * 1e6, 1),
+        "max_us": round(lat.max_s * 1e6, 1), "within_200us": lat.within_tolerance,
+        "late_by_period": lat.late_by_period,
+        "target_met": lat.within_tolerance >= 0.999 and lat.late_by_period == 0,
+        "steal_s": round(stolen, 2), "load_1min": round(load_1min, 2),
+        "loop_thread": {"sched_fifo_priority": rt.thread.sched_fifo_priority,
+                        "cpu": rt.thread.cpu, "notes": rt.thread.notes},
+    }
+
+
 def main() -> None:
     """Run both parts, print JSON."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -79,22 +99,10 @@ def main() -> None:
                                    realtime=False, record=False)
         rec_s, rec = timed_run(folder, "virtual-recorded", duration_s=args.virtual_s,
                                realtime=False, record=True)
-        load_1min, steal_before = os.getloadavg()[0], steal_s()
-        _, rt = timed_run(folder, "realtime", duration_s=args.realtime_s, realtime=True,
-                          record=True)
-        stolen = steal_s() - steal_before
-    lat = rt.lateness
+        realtime = {name: realtime_part(folder, name, args.realtime_s, record)
+                    for name, record in (("realtime", True), ("realtime_unrecorded", False))}
     report = {
-        "realtime": {
-            "seconds": args.realtime_s, "status": rt.end_status, "cycles": lat.cycles,
-            "p50_us": round(lat.p50_s * 1e6, 1), "p99_us": round(lat.p99_s * 1e6, 1),
-            "max_us": round(lat.max_s * 1e6, 1), "within_200us": lat.within_tolerance,
-            "late_by_period": lat.late_by_period,
-            "target_met": lat.within_tolerance >= 0.999 and lat.late_by_period == 0,
-            "steal_s": round(stolen, 2), "load_1min": round(load_1min, 2),
-            "loop_thread": {"sched_fifo_priority": rt.thread.sched_fifo_priority,
-                            "cpu": rt.thread.cpu, "notes": rt.thread.notes},
-        },
+        **realtime,
         "virtual": {
             "simulated_s": args.virtual_s, "status": [plain.end_status, rec.end_status],
             "bare_cycles_per_s": round(cycles / bare_s),
