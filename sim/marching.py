@@ -11,6 +11,7 @@ carries the integrator's accuracy. It shares no code with `sim.piecewise`/`sim.s
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,7 +42,8 @@ class _Equations:
 
     def __init__(self, chain: Chain, rho: float, beta: float) -> None:
         assert chain.contact is not None
-        self.n, self.j, self.d, self.rho, self.beta = chain.n, chain.contact, chain.driven, rho, beta
+        self.n, self.j, self.d = chain.n, chain.contact, chain.driven
+        self.rho, self.beta = rho, beta
         self.m, self.k, self.c = chain.mass, chain.stiffness, chain.damping
         self.free = np.array([i for i in range(chain.n) if i != chain.contact], dtype=int)
         self.level = chain.mu * beta
@@ -52,7 +54,7 @@ class _Equations:
         load[self.d] += math.sin(tau)
         return load
 
-    def sliding(self, s: int):  # noqa: ANN201
+    def sliding(self, s: int) -> Callable[[float, NDArray[np.float64]], NDArray[np.float64]]:
         def rhs(tau: float, y: NDArray[np.float64]) -> NDArray[np.float64]:
             n = self.n
             x, v = y[:n], y[n:2 * n]

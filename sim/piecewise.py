@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import cmath
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +44,7 @@ __all__ = ["EventLimitError", "LinearSystem", "Period", "Phase", "PhaseSystems",
            "propagate"]
 
 TWO_PI = 2.0 * math.pi
+Scalar = Callable[[float], tuple[float, float]]  # tau -> (value, derivative) of an event function
 _POINTS_PER_OSCILLATION = 24  # grid points per period of the fastest eigenvalue (and per 2 pi)
 _MAX_DEFECT = 1e10  # condition number of the eigenvectors beyond which a phase is rejected
 _MAX_EVENTS = 10000  # events in one call of `propagate` before it gives up (chattering)
@@ -184,7 +186,8 @@ class PhaseSystems:
     def slip_field(self, tau: float, z: NDArray[np.float64], s: float, beta: float
                    ) -> NDArray[np.float64]:
         """dz/dtau while m_j slides with sgn(x_j') = s."""
-        return self.slip_matrix @ z + math.sin(tau) * self.slip_force + beta * s * self.slip_friction
+        return (self.slip_matrix @ z + math.sin(tau) * self.slip_force
+                + beta * s * self.slip_friction)
 
     def stick_field(self, tau: float, z: NDArray[np.float64]) -> NDArray[np.float64]:
         """dz/dtau while m_j sticks (x_j' = x_j'' = 0)."""
@@ -311,7 +314,7 @@ def initial_mode(systems: PhaseSystems, beta: float, tau: float, z: NDArray[np.f
     return 0 if abs(hold) <= systems.mu * beta else (1 if hold > 0 else -1)
 
 
-def _refine(fun, a: float, b: float, fa: float, fb: float) -> float:  # noqa: ANN001
+def _refine(fun: Scalar, a: float, b: float, fa: float, fb: float) -> float:
     """The root in [a, b] of fun (-> value, derivative) with fun(a) = fa and fun(b) = fb of the
     other sign: from the secant point, Newton steps kept inside the shrinking bracket, bisection
     when a step leaves it."""

@@ -11,6 +11,7 @@ around the resonances and anti-resonances of the frictionless and fully-stuck sy
 
 from __future__ import annotations
 
+import itertools
 import math
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -86,8 +87,7 @@ def sweep(chain: Chain, rho: ArrayLike, beta: ArrayLike, *, start: str = "contin
     pieces = 1 if chain.mu > 1.0 and start == "continuation" else \
         max(1, math.ceil(2 * workers / beta_values.size))
     bounds = np.linspace(0, rho_values.size, min(pieces, rho_values.size) + 1).astype(int)
-    tasks = [(float(b), lo, hi) for b in beta_values for lo, hi in zip(bounds[:-1], bounds[1:],
-                                                                        strict=True)]
+    tasks = [(float(b), lo, hi) for b in beta_values for lo, hi in itertools.pairwise(bounds)]
     if workers == 1:
         results = [_solve_piece(chain, rho_values[lo:hi], b, start) for b, lo, hi in tasks]
     else:
