@@ -1,0 +1,378 @@
+"""The simulated rig plant (SI), stepped one control cycle at a time with the drive held (ZOH).
+
+`Plant(config, scenario, seed).step(drive_v) -> (measured force N, measured displacement m)`.
+Per cycle: the DAC quantizes and saturates the drive; the structure, the exciter (amplifier lag,
+actuator mass with its own friction, stinger) and the Coulomb joints advance exactly; the load cell
+(noise, ADC resolution, range) and the encoder (counts) are read at the end of the cycle.
+
+Stick-slip is exact to cycle / 2^12: each stick configuration of the contacts is linear, its exact
+ZOH step is cached (`sim.plant_dynamics`), and a cycle is checked at its end for an event (a
+sliding contact's velocity through zero, a stuck contact's holding force beyond its static level)
+or a hint of one inside it (a velocity minimum near zero, a holding force near its limit). Only
+then is the cycle redone in dyadic pieces that halve around the event down to cycle / 2^12; the
+contact changes state there (sticks, or slides on, either way) and the cycle is finished in the new
+configuration. This assumes no contact velocity has two extrema inside one piece: pieces are kept
+shorter than a quarter of the plant's shortest natural period.
+
+Noise and the run-to-run scatter of the joints' friction levels come from `seed`: the same seed
+gives the same run, `reset()` restarts it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sim.plant_config import SAFE, PlantConfig, load_plant
+from sim.plant_dynamics import (
+    FRICTION0,
+    LEVELS,
+    Configuration,
+    Contact,
+    Discretization,
+    assemble,
+)
+
+__all__ = ["EnergyTerms", "Plant", "PlantConfig", "PlantError", "load_plant"]
+
+_NOISE_BLOCK = 4096
+
+
+class _GaussianStream:
+    """Seeded N(0, std^2) samples drawn in blocks (one numpy draw per cycle would cost more than
+    the cycle's step)."""
+
+    def __init__(self, seed: np.random.SeedSequence, std: float) -> None:
+        self._rng = np.random.default_rng(seed)
+        self._std = std
+        self._block: list[float] = []
+        self._i = 0
+
+    def next(self) -> float:
+        """The next sample."""
+        if self._i >= len(self._block):
+            self._block = (self._std * self._rng.standard_normal(_NOISE_BLOCK)).tolist()
+            self._i = 0
+        self._i += 1
+        return self._block[self._i - 1]
+
+
+class PlantError(ValueError):
+    """A drive value or plant parameter the plant cannot run with; the message names it."""
+
+
+@dataclass(frozen=True)
+class EnergyTerms:
+    """Energy since the last reset, J: the work of the exciter's force (`input_j`), the viscous and
+    friction losses, the kinetic energy removed where a stopping contact's velocity is set to zero
+    (`event_j`, of the order of the event resolution), and the stored (kinetic + elastic) energy."""
+
+    input_j: float
+    viscous_j: float
+    friction_j: float
+    event_j: float
+    stored_j: float
+
+    @property
+    def residual_j(self) -> float:
+        """input - losses - stored: zero up to round-off for an exact integration."""
+        return self.input_j - self.viscous_j - self.friction_j - self.event_j - self.stored_j
+
+
+class Plant:
+    """The rig plant of `config` in `scenario`, with noise and friction scatter from `seed`.
+
+    `track_energy=True` also accumulates the energy terms (slower; for tests).
+    """
+
+    def __init__(self, config: PlantConfig, scenario: str = SAFE, seed: int = 0, *,
+                 track_energy: bool = False) -> None:
+        self.config = config
+        self.scenario = scenario
+        self.seed = int(seed)
+        self.cycle_s: float = config.cycle_s
+        structure = config.structure_for(scenario)
+        joints = config.joints()
+        dofs = sorted({j.mass for j in joints})
+        contacts = tuple(Contact(d, sum(j.static_n for j in joints if j.mass == d),
+                                 sum(j.kinetic_n for j in joints if j.mass == d),
+                                 tuple(j.name for j in joints if j.mass == d)) for d in dofs)
+        self._joint_contact = [dofs.index(j.mass) for j in joints]
+        self._joints = joints
+        self._asm = asm = assemble(structure, config.driven, contacts, config.exciter)
+        self._disc = Discretization(asm, self.cycle_s)
+        self._track = track_energy
+        f_max = self._disc.highest_frequency_hz()
+        # pieces no longer than a quarter of the shortest period (see the module docstring)
+        self._l0 = max(0, math.ceil(math.log2(max(4.0 * f_max * self.cycle_s, 1.0))))
+        if self._l0 > 8:
+            raise PlantError(f"plant: expected natural frequencies below {2 ** 6 / self.cycle_s:g}"
+                             f" Hz for a {self.cycle_s:g} s cycle, got {f_max:g} Hz "
+                             "(a stinger or element too stiff)")
+        self._nc = len(asm.contacts)
+        self._inv_m = [1.0 / asm.mass[c.dof] for c in asm.contacts]
+        self._vel_index = [asm.vel(c.dof) for c in asm.contacts]
+        self._pos_index = [asm.pos(c.dof) for c in asm.contacts]
+        self._hold = asm.holding_rows()
+        self._set_sensors()
+        self.reset()
+
+    # -- set-up -----------------------------------------------------------------------------
+    def _set_sensors(self) -> None:
+        s = self.config.sensors
+        self._dac_range = s.dac.range_v
+        self._dac_lsb = 0.0 if s.dac.bits is None else s.dac.range_v / 2 ** (s.dac.bits - 1)
+        self._dac_max_code = 0 if s.dac.bits is None else 2 ** (s.dac.bits - 1) - 1
+        self._force_res = s.load_cell.resolution_n
+        self._force_noisy = s.load_cell.noise_n > 0
+        self._ambient_noise = self.config.ambient.force_noise_n > 0
+        self._force_range = s.load_cell.range_n
+        self._enc_res = s.encoder.resolution_m
+
+    def reset(self) -> None:
+        """Back to rest (every contact stuck, no force), time 0, the seed's sequences restarted."""
+        scatter_seq, force_seq, ambient_seq = np.random.SeedSequence(self.seed).spawn(3)
+        scatter = self.config.structure.friction_scatter
+        factors = np.maximum(0.0, 1.0 + scatter * np.random.default_rng(scatter_seq)
+                             .standard_normal(len(self._joints)))
+        self._fs = [0.0] * self._nc
+        self._fk = [0.0] * self._nc
+        for j, c, f in zip(self._joints, self._joint_contact, factors, strict=True):
+            self._fs[c] += j.static_n * float(f)
+            self._fk[c] += j.kinetic_n * float(f)
+        for i in range(len(set(self._joint_contact)), self._nc):  # the actuator: no scatter
+            self._fs[i] = self._asm.contacts[i].static_n
+            self._fk[i] = self._asm.contacts[i].kinetic_n
+        self._force_noise = _GaussianStream(force_seq, self.config.sensors.load_cell.noise_n)
+        self._ambient = _GaussianStream(ambient_seq, self.config.ambient.force_noise_n)
+        self._ambient_n = 0.0
+        self._a = self._buffer()  # the current state
+        self._b = self._buffer()  # a candidate end of a piece
+        self._sign = [0] * self._nc  # 0: stuck, +1/-1: sliding that way
+        self._config_changed()
+        self._obs = [0.0] * (3 * self._nc + 2)
+        self._u0 = 0.0
+        self._cycles = 0
+        self._true_force = 0.0
+        self._energy = [0.0, 0.0, 0.0, 0.0]  # input, viscous, friction, event
+
+    def _buffer(self) -> tuple[NDArray[np.float64], ...]:
+        """A state buffer [z; obs] and its views: (whole, z, the part a step writes, obs)."""
+        nz, nu = self._asm.n_z, self._asm.n_inputs
+        whole = np.zeros(nz + 3 * self._nc + 2)
+        return whole, whole[:nz], whole[nu:], whole[nz:]
+
+    def _config_changed(self) -> None:
+        """Fetch the cached matrices of the current stick configuration."""
+        self._cfg = self._disc.configuration(tuple(s == 0 for s in self._sign))
+
+    # -- stepping ---------------------------------------------------------------------------
+    def step(self, drive_v: float) -> tuple[float, float]:
+        """Advance one cycle with `drive_v` (V) held; return the measured force (N) and the
+        measured displacement of the driven mass (m) at the end of the cycle."""
+        u0 = self._dac(drive_v)
+        a, b = self._a, self._b
+        a[0][0] = u0
+        b[0][0] = u0
+        ambient = 0.0
+        if self._ambient_noise:
+            ambient = self._ambient.next()
+            a[0][1] = ambient
+            b[0][1] = ambient
+        if u0 != self._u0 or ambient != self._ambient_n:
+            du, dn = u0 - self._u0, ambient - self._ambient_n
+            for r, c_drive, c_ambient in self._cfg.input_deps:
+                self._obs[r] += c_drive * du + c_ambient * dn
+            self._u0 = u0
+            self._ambient_n = ambient
+        cfg = self._cfg
+        if self._l0 == 0:
+            np.dot(cfg.step(0), a[1], out=b[2])
+            obs = b[3].tolist()
+            if not self._check(self._obs, obs, self.cycle_s):
+                if self._track:
+                    self._account(cfg, 0)
+                self._a, self._b = b, a
+                self._obs = obs
+            else:
+                self._advance_with_events()
+        else:
+            self._advance_with_events()
+        self._cycles += 1
+        return self._measure()
+
+    def _check(self, oa: list[float], ob: list[float], h: float) -> int:
+        """0: no event at the end of a piece of length h (s) and no sign of one inside it;
+        1: a sign of one inside (a velocity minimum near zero, a holding force near its limit);
+        2: an event at its end. oa, ob: the observations at its start and end."""
+        nc = self._nc
+        hint = 0
+        for i in range(nc):
+            s = self._sign[i]
+            f = ob[i]
+            if s == 0:
+                fs = self._fs[i]
+                if f > fs or f < -fs:
+                    return 2
+                if min(abs(oa[i]) + abs(oa[nc + i]) * h, abs(f) + abs(ob[nc + i]) * h) > fs:
+                    hint = 1
+            else:
+                v = s * ob[2 * nc + i]
+                if v <= 0.0:
+                    return 2
+                fk = self._fk[i]
+                push_a = s * oa[i] - fk
+                push_b = s * f - fk
+                if push_a < 0.0 < push_b:  # decelerating, then accelerating: a minimum inside
+                    w = h * self._inv_m[i]
+                    if max(s * oa[2 * nc + i] + push_a * w, v - push_b * w) <= 0.0:
+                        hint = 1
+        return hint
+
+    def _advance_with_events(self) -> None:
+        """The cycle in dyadic pieces, halved around events down to cycle / 2^LEVELS; the current
+        state is in self._a, a candidate piece's end goes to self._b."""
+        end = 1 << LEVELS
+        t = 0
+        level = max(self._l0, 1)
+        while t < end:
+            a, b, cfg = self._a, self._b, self._cfg
+            np.dot(cfg.step(level), a[1], out=b[2])
+            ob = b[3].tolist()
+            code = self._check(self._obs, ob, self.cycle_s / (1 << level))
+            if code and level < LEVELS:
+                level += 1
+                continue
+            if self._track:
+                self._account(cfg, level)
+            self._a, self._b = b, a
+            self._obs = ob
+            if code == 2:
+                self._transition()
+            t += 1 << (LEVELS - level)
+            while level > self._l0 and t % (1 << (LEVELS - level + 1)) == 0:
+                level -= 1
+
+    def _transition(self) -> None:
+        """Contacts change state at the current state: a stopping one has its velocity set to zero
+        and sticks if the holding force is within its static level, else slides the other way; a
+        stuck one whose holding force exceeds its static level slides in the direction of that
+        force."""
+        nc = self._nc
+        z = self._a[1]
+        stopping = [i for i in range(nc)
+                    if self._sign[i] and self._sign[i] * z[self._vel_index[i]] <= 0.0]
+        for i in stopping:
+            v = float(z[self._vel_index[i]])
+            self._energy[3] += 0.5 * v * v / self._inv_m[i]
+            z[self._vel_index[i]] = 0.0
+        hold = (self._hold @ z).tolist()
+        for i in range(nc):
+            f = hold[i]
+            if i in stopping or (self._sign[i] == 0 and abs(f) > self._fs[i]):
+                self._sign[i] = 0 if abs(f) <= self._fs[i] else (1 if f > 0 else -1)
+                z[FRICTION0 + i] = -self._sign[i] * self._fk[i]
+        self._b[1][FRICTION0:FRICTION0 + nc] = z[FRICTION0:FRICTION0 + nc]
+        self._config_changed()
+        np.dot(self._cfg.obs, z, out=self._a[3])
+        self._obs = self._a[3].tolist()
+
+    def _account(self, cfg: Configuration, level: int) -> None:
+        """Energy terms of the piece from self._a (start) to self._b (end)."""
+        za, zb = self._a[1], self._b[1]
+        q_visc, q_in = cfg.energy(level)
+        self._energy[0] += float(za @ q_in @ za)
+        self._energy[1] += float(za @ q_visc @ za)
+        for i in range(self._nc):
+            if self._sign[i]:
+                p = self._pos_index[i]
+                self._energy[2] += self._fk[i] * abs(float(zb[p] - za[p]))
+
+    # -- converters ---------------------------------------------------------------------------
+    def _dac(self, drive_v: float) -> float:
+        """Saturate to +-range and quantize to the DAC's codes, V."""
+        v = float(drive_v)
+        if not math.isfinite(v):
+            raise PlantError(f"drive_v: expected a finite value, got {drive_v!r}")
+        r = self._dac_range
+        v = r if v > r else (-r if v < -r else v)
+        if self._dac_lsb:
+            code = math.floor(v / self._dac_lsb + 0.5)
+            code = min(code, self._dac_max_code)
+            v = code * self._dac_lsb
+        return v
+
+    def _measure(self) -> tuple[float, float]:
+        nc = self._nc
+        force = self._obs[3 * nc]
+        self._true_force = force
+        if self._force_noisy:
+            force += self._force_noise.next()
+        if self._force_res:
+            force = math.floor(force / self._force_res + 0.5) * self._force_res
+        r = self._force_range
+        force = r if force > r else (-r if force < -r else force)
+        x = self._obs[3 * nc + 1]
+        if self._enc_res:
+            x = math.floor(x / self._enc_res + 0.5) * self._enc_res
+        return force, x
+
+    # -- read-only true state (for tests and studies) ------------------------------------------
+    @property
+    def time_s(self) -> float:
+        """Time since the last reset, s."""
+        return self._cycles * self.cycle_s
+
+    @property
+    def drive_v(self) -> float:
+        """The drive the amplifier received in the last cycle (after the DAC), V."""
+        return self._u0
+
+    @property
+    def true_force_n(self) -> float:
+        """The exciter's force on the driven mass at the end of the last cycle (no sensor), N."""
+        return self._true_force
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        """Names of the DOFs: structure masses, detached members, then `actuator`."""
+        return self._asm.labels
+
+    @property
+    def displacements_m(self) -> NDArray[np.float64]:
+        """True displacement of every DOF (see `labels`), m (a copy)."""
+        p = self._asm.pos(0)
+        return self._a[1][p:p + self._asm.n_dof].copy()
+
+    @property
+    def velocities_m_s(self) -> NDArray[np.float64]:
+        """True velocity of every DOF, m/s (a copy)."""
+        v = self._asm.vel(0)
+        return self._a[1][v:v + self._asm.n_dof].copy()
+
+    @property
+    def contacts(self) -> tuple[tuple[str, ...], ...]:
+        """The joints on each contact DOF (joints on one mass act as one contact)."""
+        return tuple(c.names for c in self._asm.contacts)
+
+    @property
+    def friction_levels_n(self) -> tuple[tuple[float, float], ...]:
+        """(static, kinetic) level of each contact in this run (with the seed's scatter), N."""
+        return tuple(zip(self._fs, self._fk, strict=True))
+
+    @property
+    def stuck(self) -> tuple[bool, ...]:
+        """Whether each contact sticks now."""
+        return self._cfg.stuck
+
+    @property
+    def energy(self) -> EnergyTerms:
+        """Energy terms since the last reset; needs `track_energy=True`."""
+        if not self._track:
+            raise PlantError("energy: expected a plant built with track_energy=True, got False")
+        e = self._energy
+        return EnergyTerms(e[0], e[1], e[2], e[3],
+                           self._asm.stored_energy(self._a[1]))
