@@ -31,6 +31,7 @@ from rig.excitation import Excitation
 from rig.loop import run_once
 from rig.manifest import CampaignFolder, PlannedRun, campaign_identity, plan_runs
 from rig.recorder import Recorder
+from rig.sinks import Sink
 
 __all__ = ["RunSummary", "Selection", "run_campaign"]
 
@@ -99,10 +100,14 @@ def make_backend(campaign: Campaign, run: PlannedRun) -> Backend:
     return EthercatBackend(load_bus(campaign.resolve(rig.bus)))
 
 
+SinkFactory = Callable[[PlannedRun], Sequence[Sink]]
+"""Builds the extra (lossy) sinks of a run, e.g. the live view; must pickle (worker processes)."""
+
+
 def execute_run(campaign: Campaign, folder: CampaignFolder, run: PlannedRun, *,
-                realtime: bool) -> RunSummary:
-    """One run: backend, excitation (with the level's learned profile), recorder, loop; then the
-    control quality and the updated profile."""
+                realtime: bool, sinks: SinkFactory | None = None) -> RunSummary:
+    """One run: backend, excitation (with the level's learned profile), recorder, extra sinks,
+    loop; then the control quality and the updated profile."""
     spec = campaign.spec
     folder.set_aside(run)
     profile_path = folder.feedforward_path(run)
@@ -121,7 +126,7 @@ def execute_run(campaign: Campaign, folder: CampaignFolder, run: PlannedRun, *,
         "damaged": _truth(campaign, run.scenario), "feedforward": profile is not None})
     t0 = time.monotonic()
     result = run_once(backend, excitation, recorder, limits=spec.limits, realtime=realtime,
-                      ramp_s=spec.ramp_s)
+                      ramp_s=spec.ramp_s, sinks=sinks(run) if sinks else ())
     seconds = time.monotonic() - t0
     data = read_run(path)
     band = (spec.analysis.band_hz[0], spec.chirp.f_stop_hz)
@@ -158,7 +163,8 @@ def _init_worker(events: Any, stop: Any) -> None:
     _events, _stop = events, stop
 
 
-def _run_group(campaign_path: str, root: str, identity: str, runs: list[PlannedRun]) -> None:
+def _run_group(campaign_path: str, root: str, identity: str, runs: list[PlannedRun],
+               sinks: SinkFactory | None) -> None:
     """Worker: the repetitions of one (scenario, level) in order; stops at an abort or a stop."""
     from rig.config import load_campaign
 
@@ -168,7 +174,7 @@ def _run_group(campaign_path: str, root: str, identity: str, runs: list[PlannedR
         if _stop.is_set():
             return
         _events.put(("start", run.run_id))
-        summary = execute_run(campaign, folder, run, realtime=False)
+        summary = execute_run(campaign, folder, run, realtime=False, sinks=sinks)
         _events.put(("end", summary))
         if summary.status.startswith("aborted"):
             if "interrupt" in summary.status:
@@ -178,13 +184,13 @@ def _run_group(campaign_path: str, root: str, identity: str, runs: list[PlannedR
 
 def run_campaign(campaign: Campaign, *, out: Path | None, selection: Selection, resume: bool,
                  realtime: bool, confirm: Callable[[str], bool],
-                 report: Callable[[str, object], None], workers: int | None = None
-                 ) -> list[RunSummary]:
+                 report: Callable[[str, object], None], workers: int | None = None,
+                 sinks: SinkFactory | None = None) -> list[RunSummary]:
     """Run the selected part of `campaign` into its folder; returns one summary per finished run.
 
     `confirm(instruction)` asks the operator to set a scenario up (real hardware only; False stops);
     `report(kind, payload)` receives progress: ("plan", list of runs to do), ("start", run_id),
-    ("end", RunSummary).
+    ("end", RunSummary). `sinks` adds lossy sinks to every run (the live view).
     """
     root = out or campaign.output
     identity = campaign_identity(campaign.spec.name, campaign.text)
@@ -196,16 +202,19 @@ def run_campaign(campaign: Campaign, *, out: Path | None, selection: Selection, 
     report("plan", todo)
     simulated = campaign.spec.rig.backend == "sim"
     if simulated and not realtime and (workers or os.cpu_count() or 1) > 1 and len(todo) > 1:
-        summaries = _run_parallel(campaign, folder, todo, report, workers or os.cpu_count() or 2)
+        summaries = _run_parallel(campaign, folder, todo, report, workers or os.cpu_count() or 2,
+                                  sinks)
     else:
-        summaries = _run_serial(campaign, folder, todo, realtime, simulated, confirm, report)
+        summaries = _run_serial(campaign, folder, todo, realtime, simulated, confirm, report,
+                                sinks)
     folder.write_manifest(plan)
     return summaries
 
 
 def _run_serial(campaign: Campaign, folder: CampaignFolder, todo: list[PlannedRun],
                 realtime: bool, simulated: bool, confirm: Callable[[str], bool],
-                report: Callable[[str, object], None]) -> list[RunSummary]:
+                report: Callable[[str, object], None], sinks: SinkFactory | None
+                ) -> list[RunSummary]:
     summaries: list[RunSummary] = []
     scenario = None
     for run in todo:
@@ -215,7 +224,7 @@ def _run_serial(campaign: Campaign, folder: CampaignFolder, todo: list[PlannedRu
                 break
         scenario = run.scenario
         report("start", run.run_id)
-        summary = execute_run(campaign, folder, run, realtime=realtime)
+        summary = execute_run(campaign, folder, run, realtime=realtime, sinks=sinks)
         summaries.append(summary)
         report("end", summary)
         if "interrupt" in summary.status:
@@ -224,7 +233,8 @@ def _run_serial(campaign: Campaign, folder: CampaignFolder, todo: list[PlannedRu
 
 
 def _run_parallel(campaign: Campaign, folder: CampaignFolder, todo: list[PlannedRun],
-                  report: Callable[[str, object], None], workers: int) -> list[RunSummary]:
+                  report: Callable[[str, object], None], workers: int,
+                  sinks: SinkFactory | None) -> list[RunSummary]:
     groups: dict[tuple[str, int], list[PlannedRun]] = {}
     for run in todo:
         groups.setdefault((run.scenario, run.level_index), []).append(run)
@@ -234,7 +244,7 @@ def _run_parallel(campaign: Campaign, folder: CampaignFolder, todo: list[Planned
     with ProcessPoolExecutor(min(workers, len(groups)), mp_context=ctx,
                              initializer=_init_worker, initargs=(events, stop)) as pool:
         futures = [pool.submit(_run_group, str(campaign.path.resolve()), str(folder.root),
-                               folder.identity, runs) for runs in groups.values()]
+                               folder.identity, runs, sinks) for runs in groups.values()]
         pending = set(futures)
         try:
             while pending:
