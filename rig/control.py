@@ -27,6 +27,8 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import asdict, dataclass
+from math import exp as _exp
+from math import log as _log
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -98,6 +100,9 @@ class ForceController:
     the reference for the next `update`.
     """
 
+    __slots__ = ("_constant_v_per_n", "_limit_v", "_lookup", "_max_step", "_tau_windows", "config",
+                 "cycle_s", "drive_amplitude_v", "feedforward", "log_correction", "normalized_n")
+
     def __init__(self, config: ControlConfig, cycle_s: float,
                  feedforward: DriveProfile | None = None) -> None:
         if not (cycle_s > 0 and math.isfinite(cycle_s)):
@@ -105,6 +110,8 @@ class ForceController:
         self.config = config
         self.cycle_s = cycle_s
         self.feedforward = feedforward
+        self._lookup = None if feedforward is None else feedforward.v_per_n
+        self._constant_v_per_n = config.initial_drive_v_per_n
         self._limit_v = config.drive_limit_v
         self._max_step = config.max_correction_db_per_s * _NEPER_PER_DB * cycle_s
         self._tau_windows = config.correction_time_windows
@@ -118,9 +125,8 @@ class ForceController:
 
     def profile_v_per_n(self, freq_hz: float) -> float:
         """P(f): the feedforward's drive per N of target at `freq_hz`, or the initial constant."""
-        if self.feedforward is None:
-            return self.config.initial_drive_v_per_n
-        return self.feedforward.v_per_n(freq_hz)
+        lookup = self._lookup
+        return self._constant_v_per_n if lookup is None else lookup(freq_hz)
 
     def update(self, freq_hz: float, target_n: float, valid: bool, amplitude_n: float,
                reference_n: float, window_s: float) -> float:
@@ -129,18 +135,22 @@ class ForceController:
         `amplitude_n`: force amplitude over the window; `reference_n`: mean of `normalized_n` over
         the same window; `valid`: the window spans its whole periods; `window_s`: its length.
         """
+        log_c = self.log_correction
         if valid and amplitude_n > 0.0 and reference_n > 0.0:
-            error = math.log(reference_n / amplitude_n) - self.log_correction
+            error = _log(reference_n / amplitude_n) - log_c
             tau = self._tau_windows * window_s
             if tau > 0.0:
                 error *= self.cycle_s / (tau + self.cycle_s)
-            if error > self._max_step:
-                error = self._max_step
-            elif error < -self._max_step:
-                error = -self._max_step
-            self.log_correction += error
-        p = self.profile_v_per_n(freq_hz)
-        u = target_n * p * math.exp(self.log_correction)
+            limit = self._max_step
+            if error > limit:
+                error = limit
+            elif error < -limit:
+                error = -limit
+            log_c += error
+            self.log_correction = log_c
+        lookup = self._lookup
+        p = self._constant_v_per_n if lookup is None else lookup(freq_hz)
+        u = target_n * p * _exp(log_c)
         if u > self._limit_v:
             u = self._limit_v
         elif u < 0.0:

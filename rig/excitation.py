@@ -29,6 +29,10 @@ zero lag, for analysis and learning).
 from __future__ import annotations
 
 import math
+from math import cos as _cos
+from math import log10 as _log10
+from math import sin as _sin
+from math import sqrt as _sqrt
 from typing import Annotated
 
 import numpy as np
@@ -106,6 +110,9 @@ class Chirp:
     fade `weight` in [0, 1], and `done` once `time_s` has reached `total_s` (weight 0 then).
     """
 
+    __slots__ = ("_f0", "_fade_in", "_fade_out", "_rate", "_sweep_s", "config", "cycle_s", "done",
+                 "freq_hz", "index", "phase_rad", "time_s", "total_s", "weight")
+
     def __init__(self, config: ChirpConfig, cycle_s: float) -> None:
         _require_cycle(cycle_s)
         self.config = config
@@ -138,14 +145,14 @@ class Chirp:
         self.freq_hz = f
         w = 1.0
         if t < self._fade_in:
-            w = 0.5 - 0.5 * math.cos(math.pi * t / self._fade_in)
+            w = 0.5 - 0.5 * _cos(math.pi * t / self._fade_in)
         if t >= self._sweep_s:
             late = t - self._sweep_s
             if late >= self._fade_out:
                 w = 0.0
                 self.done = True
             else:
-                w *= 0.5 + 0.5 * math.cos(math.pi * late / self._fade_out)
+                w *= 0.5 + 0.5 * _cos(math.pi * late / self._fade_out)
         self.weight = w
 
 
@@ -159,6 +166,10 @@ class TrackingFilter:
     `max_window_s / cycle_s` entries; no allocation per call.
     """
 
+    __slots__ = ("_count", "_head", "_last_c", "_last_r", "_last_s", "_mask", "_max_age", "_phase",
+                 "_start", "_sum_c", "_sum_r", "_sum_s", "amplitude", "cycle_s", "in_phase",
+                 "periods", "quadrature", "reference", "span_rad", "valid", "window_s")
+
     def __init__(self, periods: int, max_window_s: float, cycle_s: float) -> None:
         _require_cycle(cycle_s)
         if not (isinstance(periods, int) and periods >= 1):
@@ -169,12 +180,13 @@ class TrackingFilter:
         self.periods = periods
         self.cycle_s = cycle_s
         self.span_rad = _TWO_PI * periods
-        self._size = math.ceil(max_window_s / cycle_s - 1e-9) + 2
-        self._max_age = self._size - 2
-        self._phase = [0.0] * self._size
-        self._sum_c = [0.0] * self._size
-        self._sum_s = [0.0] * self._size
-        self._sum_r = [0.0] * self._size
+        self._max_age = math.ceil(max_window_s / cycle_s - 1e-9)
+        size = 1 << (self._max_age + 1).bit_length()      # a power of two > max_age + 1
+        self._mask = size - 1
+        self._phase = [0.0] * size
+        self._sum_c = [0.0] * size
+        self._sum_s = [0.0] * size
+        self._sum_r = [0.0] * size
         self.reset()
 
     def reset(self) -> None:
@@ -189,52 +201,52 @@ class TrackingFilter:
 
     def update(self, phase_rad: float, value: float, reference: float) -> None:
         """Add one sample and re-estimate over the window ending at it."""
-        c = value * math.cos(phase_rad)
-        s = value * math.sin(phase_rad)
-        size = self._size
+        c = value * _cos(phase_rad)
+        s = value * _sin(phase_rad)
+        mask = self._mask
         ph = self._phase
         sum_c, sum_s, sum_r = self._sum_c, self._sum_s, self._sum_r
         head = self._head
-        if self._count == 0:
+        count = self._count
+        if count == 0:
             ph[head] = phase_rad
             sum_c[head] = sum_s[head] = sum_r[head] = 0.0
             self._start = head
-            self._count = 1
+            count = self._count = 1
         else:
-            new = head + 1 if head + 1 < size else 0
-            dph = 0.5 * (phase_rad - ph[head])
+            new = (head + 1) & mask
+            half = 0.5 * (phase_rad - ph[head])
             ph[new] = phase_rad
-            sum_c[new] = sum_c[head] + (c + self._last_c) * dph
-            sum_s[new] = sum_s[head] + (s + self._last_s) * dph
-            sum_r[new] = sum_r[head] + (reference + self._last_r) * dph
+            sum_c[new] = sum_c[head] + (c + self._last_c) * half
+            sum_s[new] = sum_s[head] + (s + self._last_s) * half
+            sum_r[new] = sum_r[head] + (reference + self._last_r) * half
             head = self._head = new
-            if self._count <= self._max_age:
-                self._count += 1
-        self._last_c, self._last_s, self._last_r = c, s, reference
+            if count <= self._max_age:
+                count = self._count = count + 1
+        self._last_c = c
+        self._last_s = s
+        self._last_r = reference
         # the window start: the last stored sample at or before phase - span, not older than allowed
         goal = phase_rad - self.span_rad
         j = self._start
-        age = head - j if head >= j else head - j + size
-        if age >= self._count:
-            j = head - self._count + 1
-            if j < 0:
-                j += size
-            age = self._count - 1
-        while age > 1:
-            nxt = j + 1 if j + 1 < size else 0
-            if ph[nxt] > goal:
-                break
+        age = (head - j) & mask
+        if age >= count:
+            age = count - 1
+            j = (head - age) & mask
+        nxt = (j + 1) & mask
+        while age > 1 and ph[nxt] <= goal:
             j = nxt
+            nxt = (j + 1) & mask
             age -= 1
         self._start = j
         pj = ph[j]
         if pj <= goal and age >= 1:
-            nxt = j + 1 if j + 1 < size else 0
             gap = ph[nxt] - pj
             frac = (goal - pj) / gap if gap > 0.0 else 0.0
-            c0 = sum_c[j] + frac * (sum_c[nxt] - sum_c[j])
-            s0 = sum_s[j] + frac * (sum_s[nxt] - sum_s[j])
-            r0 = sum_r[j] + frac * (sum_r[nxt] - sum_r[j])
+            cj, sj, rj = sum_c[j], sum_s[j], sum_r[j]
+            c0 = cj + frac * (sum_c[nxt] - cj)
+            s0 = sj + frac * (sum_s[nxt] - sj)
+            r0 = rj + frac * (sum_r[nxt] - rj)
             span = self.span_rad
             self.window_s = (age - frac) * self.cycle_s
             self.valid = True
@@ -243,16 +255,16 @@ class TrackingFilter:
             span = phase_rad - pj
             self.window_s = age * self.cycle_s
             self.valid = False
-        if span <= 0.0:
-            self.amplitude = self.in_phase = self.quadrature = 0.0
-            self.reference = reference
-            return
+            if span <= 0.0:
+                self.amplitude = self.in_phase = self.quadrature = 0.0
+                self.reference = reference
+                return
         scale = 2.0 / span
         b = (sum_c[head] - c0) * scale
         a = (sum_s[head] - s0) * scale
         self.in_phase = a
         self.quadrature = b
-        self.amplitude = math.sqrt(a * a + b * b)
+        self.amplitude = _sqrt(a * a + b * b)
         self.reference = (sum_r[head] - r0) / span
 
 
@@ -324,11 +336,6 @@ class Excitation:
         self.target_force_n = self.force_amplitude_n = self.drive_amplitude_v = 0.0
         self.drive_v = 0.0
         self.done = False
-        self._started = False
-        self._command_phase = 0.0
-        self._command_reference = 0.0
-        self._command_freq = 0.0
-        self._command_target = 0.0
         self._quality_max_db = 0.0
         self._quality_sum_sq = 0.0
         self._quality_count = 0
@@ -338,38 +345,31 @@ class Excitation:
         if self.done:
             return 0.0
         filt = self.filter
-        if self._started:
-            filt.update(self._command_phase, force_n, self._command_reference)
+        ctrl = self.controller
+        chirp = self.chirp
+        if chirp.index >= 0:
+            # the attributes still describe the command whose response `force_n` is
+            filt.update(self.chirp_phase_rad, force_n, ctrl.normalized_n)
             amp = self.force_amplitude_n = filt.amplitude
-            if (self._band_lo <= self._command_freq <= self._band_hi and filt.valid
-                    and amp > 0.0 and self._command_target == self.level_n):
-                dev = 20.0 * math.log10(amp / self.level_n)
+            if (self.target_force_n == self.level_n and filt.valid and amp > 0.0
+                    and self._band_lo <= self.chirp_freq_hz <= self._band_hi):
+                dev = 20.0 * _log10(amp / self.level_n)
                 self._quality_sum_sq += dev * dev
                 self._quality_count += 1
                 if abs(dev) > self._quality_max_db:
                     self._quality_max_db = abs(dev)
-        self._started = True
-        chirp = self.chirp
         chirp.advance()
         self.time_s = chirp.time_s
-        self.chirp_freq_hz = chirp.freq_hz
-        self.chirp_phase_rad = chirp.phase_rad
+        freq = self.chirp_freq_hz = chirp.freq_hz
+        phase = self.chirp_phase_rad = chirp.phase_rad
         if chirp.done:
             self.done = True
             self.target_force_n = self.drive_amplitude_v = self.drive_v = 0.0
             return 0.0
-        target = self.level_n * chirp.weight
-        ctrl = self.controller
-        amplitude = ctrl.update(chirp.freq_hz, target, filt.valid, filt.amplitude, filt.reference,
-                                filt.window_s)
-        drive = amplitude * math.sin(chirp.phase_rad)
-        self.target_force_n = target
-        self.drive_amplitude_v = amplitude
-        self.drive_v = drive
-        self._command_phase = chirp.phase_rad
-        self._command_reference = ctrl.normalized_n
-        self._command_freq = chirp.freq_hz
-        self._command_target = target
+        target = self.target_force_n = self.level_n * chirp.weight
+        amplitude = self.drive_amplitude_v = ctrl.update(
+            freq, target, filt.valid, filt.amplitude, filt.reference, filt.window_s)
+        drive = self.drive_v = amplitude * _sin(phase)
         return drive
 
     def control_quality_db(self) -> tuple[float, float]:
