@@ -1,15 +1,17 @@
 """The HDF5 recorder: the layout (start record, channels, samples, stop record) read back with raw
-h5py, aborted runs, never overwriting, metadata types, a full disk (RLIMIT_FSIZE in a child
-process), and a real SIGKILL of a child process in the middle of a real-time run."""
+h5py, aborted runs, every way a run ends, never overwriting, metadata types, a full disk
+(RLIMIT_FSIZE in a child process), and a real SIGKILL of a child process in a real-time run."""
 
 from __future__ import annotations
 
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -18,6 +20,7 @@ import numpy as np
 import pytest
 
 from analysis.dataset import read_run
+from rig.backends.base import Sample
 from rig.channels import CHANNELS, COLUMN
 from rig.fakes import LinearBackend, SineStimulus
 from rig.loop import Limits, RunResult, StartRecord, run_once
@@ -166,6 +169,7 @@ def test_metadata_of_other_types_is_refused(tmp_path: Path, metadata: dict, matc
 CHILD_DISK_FULL = """
 import json, resource, signal, sys
 import rig.sinks
+from rig.backends.base import Sample
 from rig.fakes import LinearBackend, SineStimulus
 from rig.loop import Limits, run_once
 from rig.recorder import Recorder
@@ -203,6 +207,7 @@ def test_a_full_disk_aborts_the_run_and_leaves_a_readable_file(tmp_path: Path) -
 
 CHILD_KILLED = """
 import sys, time
+from rig.backends.base import Sample
 from rig.fakes import LinearBackend, SineStimulus
 from rig.loop import Limits, run_once
 from rig.recorder import Recorder
@@ -255,3 +260,49 @@ def test_a_sigkill_leaves_complete_runs_intact_and_the_killed_run_readable(tmp_p
                      + run.column("lateness_s")[-1])
     print(f"lost before the kill: {kill_time - last_row_wall:.3f} s")
     assert 0 < kill_time - last_row_wall <= 1.0
+
+
+class FailingSink(Capture):
+    name = "live"
+
+    def consume(self, rows: np.ndarray) -> None:
+        raise RuntimeError("viewer gone")
+
+
+class BackendFault(LinearBackend):
+    def exchange(self, drive_v: float) -> Sample:
+        if self.exchanges == 300:
+            raise OSError("link down")
+        return super().exchange(drive_v)
+
+
+class StimulusFault(SineStimulus):
+    def step(self, force_n: float) -> float:
+        if self.steps == 300:
+            raise ValueError("diverged")
+        return super().step(force_n)
+
+
+@pytest.mark.parametrize(("exit_kind", "expected"), [
+    ("limit", r"aborted: drive limit: .*"),
+    ("stop", r"aborted: stop requested"),
+    ("backend", r"aborted: backend fault: OSError: link down"),
+    ("stimulus", r"aborted: stimulus failed: ValueError: diverged"),
+    ("sink", r"aborted: live failed: RuntimeError: viewer gone"),
+])
+def test_every_exit_leaves_a_closed_readable_file_with_its_end_status(
+        tmp_path: Path, exit_kind: str, expected: str) -> None:
+    stop = threading.Event()
+    if exit_kind == "stop":
+        stop.set()
+    limits = LIMITS.model_copy(update={"max_drive_v": 0.5}) if exit_kind == "limit" else LIMITS
+    backend = BackendFault() if exit_kind == "backend" else LinearBackend()
+    stimulus = (StimulusFault if exit_kind == "stimulus" else SineStimulus)(duration_s=30.0)
+    sinks = [FailingSink()] if exit_kind == "sink" else []
+    path = tmp_path / "run.h5"
+    result = run_once(backend, stimulus, Recorder(path, config_yaml="", metadata={}),
+                      limits=limits, realtime=False, ramp_s=0.05, stop=stop, sinks=sinks)
+    run = read_run(path)  # opens, so the writer closed it
+    assert run.end_status == result.end_status
+    assert re.fullmatch(expected, run.end_status), run.end_status
+    assert len(run.samples) == result.cycles == run.stop["rows"]
