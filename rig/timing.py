@@ -30,8 +30,9 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-__all__ = ["LatenessHistogram", "LatenessSummary", "Pacer", "ThreadSetup", "VirtualPacer",
-           "frozen_gc", "realtime_thread"]
+__all__ = ["LOOP_PRIORITY", "SINK_PRIORITY", "LatenessHistogram", "LatenessSummary", "Pacer",
+           "ThreadSetup", "TimingError", "VirtualPacer", "frozen_gc", "loop_cpu", "other_cpus",
+           "realtime_thread"]
 
 SPIN_S = 200e-6           # spin on the clock for the last 200 us before a deadline
 TOLERANCE_S = 200e-6      # a cycle "on time" starts within this of its deadline
@@ -119,7 +120,8 @@ class VirtualPacer:
 
 @dataclass(frozen=True)
 class LatenessSummary:
-    """How late the cycles started after their deadlines (all 0 in virtual time), s."""
+    """How late the cycles started after their deadlines, s (real time only: `cycles` is 0 in
+    virtual time)."""
 
     cycles: int
     p50_s: float
