@@ -32,19 +32,18 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field, replace
-from typing import Annotated, Literal, Protocol, runtime_checkable
+from dataclasses import replace
+from typing import Annotated, Protocol, runtime_checkable
 
 from pydantic import Field
 
-from rig.backends.base import Backend, BackendInfo
-from rig.channels import CHANNELS, COLUMN, Channel
+from rig.backends.base import Backend
+from rig.channels import CHANNELS, COLUMN
 from rig.ring import RingBuffer
-from rig.sinks import Sink, SinkThread, describe_error
+from rig.sinks import RunResult, Sink, SinkThread, StartRecord, describe_error
 from rig.timing import (
     LOOP_PRIORITY,
     LatenessHistogram,
-    LatenessSummary,
     Pacer,
     ThreadSetup,
     VirtualPacer,
@@ -106,41 +105,6 @@ class ReportsControlQuality(Protocol):
     def control_quality_db(self) -> tuple[float, float]:
         """(max |deviation|, RMS deviation) of the force amplitude from target over the band, dB."""
         ...
-
-
-@dataclass(frozen=True)
-class StartRecord:
-    """What the sinks are told before the first cycle."""
-
-    start_time_unix_s: float
-    realtime: bool
-    backend: BackendInfo
-    limits: Limits
-    ramp_s: float
-    channels: tuple[Channel, ...] = CHANNELS
-
-
-@dataclass(frozen=True)
-class RunResult:
-    """How a run ended: `status` "complete" or "aborted" with the first `reason`."""
-
-    status: Literal["complete", "aborted"]
-    reason: str
-    cycles: int                      # rows produced, ramp included
-    ramp_start_cycle: int            # first row of the ramp-down (-1: none, the backend failed)
-    bad_cycles: int                  # cycles whose inputs were not fresh
-    max_consecutive_bad_cycles: int
-    rows_dropped: int                # rows the ring refused (a stalled lossless sink in the ramp)
-    lateness: LatenessSummary
-    thread: ThreadSetup              # what the OS granted the loop thread
-    end_time_unix_s: float
-    control_quality_db: tuple[float, float] | None = None
-    sink_errors: dict[str, str] = field(default_factory=dict)  # sink name -> its failure
-
-    @property
-    def end_status(self) -> str:
-        """`complete` or `aborted: <reason>`, as in the run file."""
-        return "complete" if self.status == "complete" else f"aborted: {self.reason}"
 
 
 class _StopRequest:

@@ -35,7 +35,7 @@ import numpy as np
 from rig.channels import CHANNELS, Channel
 
 if TYPE_CHECKING:
-    from rig.loop import RunResult, StartRecord
+    from rig.sinks import RunResult, StartRecord
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "Recorder", "RecorderError"]
 

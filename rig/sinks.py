@@ -1,4 +1,5 @@
-"""Sinks of a run (the recorder, the live view) and the thread that feeds each one from the ring.
+"""Sinks of a run (the recorder, the live view): what they are told (`StartRecord`, `RunResult`)
+and the thread that feeds each one from the ring.
 
 A sink is told `begin(start)` before the first cycle (on the caller's thread), gets the rows in
 blocks with `consume(rows)` and `flush()` about twice a second (on its own `SinkThread`), and
@@ -17,21 +18,59 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Protocol
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Literal, Protocol
 
 import numpy as np
 
+from rig.backends.base import BackendInfo
+from rig.channels import CHANNELS, Channel
 from rig.ring import RingReader
-from rig.timing import SINK_PRIORITY, other_cpus, realtime_thread
+from rig.timing import SINK_PRIORITY, LatenessSummary, ThreadSetup, other_cpus, realtime_thread
 
 if TYPE_CHECKING:
-    from rig.loop import RunResult, StartRecord
+    from rig.loop import Limits
     from rig.timing import Pacer, VirtualPacer
 
-__all__ = ["Sink", "SinkThread", "describe_error"]
+__all__ = ["RunResult", "Sink", "SinkThread", "StartRecord", "describe_error"]
 
 BLOCK_S = 0.1        # a sink takes the rows about every 100 ms
 FLUSH_S = 0.5        # and flushes about every 0.5 s: a killed writer loses well under 1 s
+
+
+@dataclass(frozen=True)
+class StartRecord:
+    """What the sinks are told before the first cycle."""
+
+    start_time_unix_s: float
+    realtime: bool
+    backend: BackendInfo
+    limits: Limits
+    ramp_s: float
+    channels: tuple[Channel, ...] = CHANNELS
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """How a run ended: `status` "complete" or "aborted" with the first `reason`."""
+
+    status: Literal["complete", "aborted"]
+    reason: str
+    cycles: int                      # rows produced, ramp included
+    ramp_start_cycle: int            # first row of the ramp-down (-1: none, the backend failed)
+    bad_cycles: int                  # cycles whose inputs were not fresh
+    max_consecutive_bad_cycles: int
+    rows_dropped: int                # rows the ring refused (a stalled lossless sink in the ramp)
+    lateness: LatenessSummary
+    thread: ThreadSetup              # what the OS granted the loop thread
+    end_time_unix_s: float
+    control_quality_db: tuple[float, float] | None = None
+    sink_errors: dict[str, str] = field(default_factory=dict)  # sink name -> its failure
+
+    @property
+    def end_status(self) -> str:
+        """`complete` or `aborted: <reason>`, as in the run file."""
+        return "complete" if self.status == "complete" else f"aborted: {self.reason}"
 
 
 class Sink(Protocol):

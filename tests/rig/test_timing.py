@@ -27,12 +27,12 @@ def test_deadlines_are_absolute() -> None:
     """Cycle k never starts before t0 + k T, whatever the cycles before took; a late cycle runs at
     once and reports how late it is."""
     pacer = Pacer(2e-3)
+    t0 = time.perf_counter_ns()  # before start(): the pacer's t0 is no earlier
     pacer.start()
-    t0 = time.perf_counter_ns()
     for k in range(5):
         lateness = pacer.wait(k)
         assert lateness >= 0
-        assert time.perf_counter_ns() - t0 >= k * 2_000_000 - 1_000  # t0 is read after start()
+        assert time.perf_counter_ns() - t0 >= k * 2_000_000
     time.sleep(0.01)  # cycle 5 is now about 6 ms late
     assert pacer.wait(5) >= 5_000_000
     assert pacer.next_wake_ns == 0  # the loop is working: no window for the sinks
