@@ -88,8 +88,10 @@ class _Equations:
 
 
 def march(chain: Chain, rho: float, beta: float, *, tol: float = 1e-6, max_periods: int = 20000,
-          rtol: float = 1e-10, atol: float = 1e-12) -> MarchResult:
-    """Integrate from rest until the first harmonic changes by less than `tol` per period."""
+          rtol: float = 1e-10, atol: float = 1e-12,
+          start: tuple[float, NDArray[np.float64]] | None = None) -> MarchResult:
+    """Integrate from rest (or from the state z = (x, x') at tau, `start` = (tau, z)) until the
+    first harmonic over a period changes by less than `tol` from one period to the next."""
     if chain.contact is None:
         raise ModelError("contact: expected a contact DOF for the marching reference, got None")
     if not (np.isfinite(rho) and rho > 0):
@@ -114,13 +116,20 @@ def march(chain: Chain, rho: float, beta: float, *, tol: float = 1e-6, max_perio
     upper.direction, lower.direction = 1.0, -1.0  # type: ignore[attr-defined]
 
     y = np.zeros(4 * n)
+    origin = 0.0
     mode = 0  # from rest, m_j sticks until the holding force reaches mu beta
+    if start is not None:
+        origin, y[:2 * n] = float(start[0]), start[1]
+        velocity = y[n + j]
+        hold = eq.hold(origin, y)
+        mode = (int(np.sign(velocity)) if velocity != 0.0
+                else 0 if abs(hold) <= eq.level else int(np.sign(hold)))
     previous = None
     change = math.inf
     harmonic = np.zeros(n, dtype=complex)
     stuck_time, sticks = 0.0, 0
     for period in range(1, max_periods + 1):
-        tau, end = 2 * math.pi * (period - 1), 2 * math.pi * period
+        tau, end = origin + 2 * math.pi * (period - 1), origin + 2 * math.pi * period
         y[2 * n:] = 0.0
         stuck_time, sticks = 0.0, 0
         while tau < end:

@@ -227,4 +227,10 @@ def steady_state(chain: Chain, rho: float, beta: float, *, guess: SteadyState | 
             outcome = shooting.march(*start)
     if outcome.method == "stuck":
         return _stuck(systems, beta, float(outcome.z[j]), samples, shooting.evaluations)
+    if outcome.converged and TWO_PI - outcome.period.stuck_time() <= _MIN_STICK:
+        # a fixed point whose slip phases have no length (a contact stuck all along): the
+        # fully-stuck orbit at that position
+        rest = max((ph for ph in outcome.period.phases if ph.mode == 0),
+                   key=lambda ph: ph.end - ph.start)
+        return _stuck(systems, beta, rest.p, samples, shooting.evaluations)
     return _result(shooting, outcome, samples)
