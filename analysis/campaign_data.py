@@ -1,0 +1,312 @@
+"""A folder of run files -> one `RunRecord` per file: metadata, data quality, FRF or why left out.
+
+    data = scan_campaign("out/paper", RunSettings(), workers=2)
+    data.used()                  # {scenario: {level_n: [RunRecord, ...]}}, repetition order
+    data.left_out()              # [RunRecord] with .reason
+
+Any folder works: every `*.h5` below it (the campaign's `aside/` excepted, it holds interrupted
+runs set aside before a rerun) is one run, grouped by its own metadata (`scenario`, `level_n`,
+`repetition`, `run_id`, `friction_force_n`, `damaged`, as `rig.campaign` writes them) and its
+resolved configuration (`analysis`, `reference`, `chirp`). Runs are read one at a time, each in a
+worker process when `workers > 1`, and reduced there to the run's FRF over the excited band: a
+campaign's samples are never held at once.
+
+A run is left out, with its reason, when its file is unreadable (corrupt, truncated, not a run
+file), it lacks scenario or level metadata, it is incomplete or aborted, its force or displacement
+has NaN/inf samples, its control error (the stop record's `control_max_deviation_db`) is beyond
+`max_control_error_db`, the FRF cannot be estimated (too short), or its mean coherence over the
+analysis band is below `min_coherence`. Checks across runs (sample rates, bands): `analysis.study`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from analysis.dataset import RunFileError, read_run
+from analysis.frf import DEFAULT_RESOLUTION_HZ, Estimator, FrfError, FrfEstimate, frf_with_coherence
+
+__all__ = ["CampaignData", "CampaignDataError", "RunRecord", "RunSettings", "read_record",
+           "scan_campaign"]
+
+DEFAULT_BAND_HZ = (1.0, 7.0)
+DEFAULT_MAX_CONTROL_ERROR_DB = 3.0
+DEFAULT_MIN_COHERENCE = 0.3
+
+
+class CampaignDataError(ValueError):
+    """The data folder or a setting is unusable; the message names it, expected vs actual."""
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """How each run is reduced. None means: from the run's configuration, else the default.
+
+    resolution_hz (Hz): FRF bin spacing, segments of 1 / resolution s (default 0.05 Hz);
+    band_hz (Hz): the analysis band (default the campaign's, else 1-7 Hz); frf_band_hz (Hz): where
+    the FRF is kept (default the excited chirp band, clipped to [resolution, fs / 2]);
+    max_control_error_db (dB): leave out runs whose control deviated more (inf: never);
+    min_coherence (1): leave out runs whose mean coherence over the band is lower (0: never).
+    """
+
+    resolution_hz: float | None = None
+    band_hz: tuple[float, float] | None = None
+    frf_band_hz: tuple[float, float] | None = None
+    estimator: Estimator = "H1"
+    window: str = "hann"
+    max_control_error_db: float = DEFAULT_MAX_CONTROL_ERROR_DB
+    min_coherence: float = DEFAULT_MIN_COHERENCE
+
+    def __post_init__(self) -> None:
+        for name in ("band_hz", "frf_band_hz"):
+            band = getattr(self, name)
+            if band is not None and not (len(band) == 2 and 0 <= band[0] < band[1]):
+                raise CampaignDataError(f"{name}: expected (low, high) with 0 <= low < high Hz, "
+                                        f"got {band!r}")
+        if self.resolution_hz is not None and not self.resolution_hz > 0:
+            raise CampaignDataError(f"resolution_hz: expected > 0 Hz, got {self.resolution_hz!r}")
+        if not self.max_control_error_db >= 0:
+            raise CampaignDataError(f"max_control_error_db: expected >= 0 dB, got "
+                                    f"{self.max_control_error_db!r}")
+        if not 0 <= self.min_coherence <= 1:
+            raise CampaignDataError(f"min_coherence: expected 0 <= min_coherence <= 1, got "
+                                    f"{self.min_coherence!r}")
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One run file reduced: identity, data quality, the FRF (None when left out) and why not.
+
+    fs_hz (Hz); band_hz: the analysis band used (Hz); control_*_db: the stop record's force-level
+    deviation (dB, NaN when unknown); lateness_*_s (s); bad_cycles: lost frames / WKC errors;
+    rows_lost: rows dropped by the ring or not written; mean_coherence over band_hz (1).
+    """
+
+    path: Path
+    run_id: str
+    scenario: str | None = None
+    level_n: float | None = None
+    repetition: int = 0
+    campaign: str = ""
+    damaged: bool | None = None
+    friction_force_n: float | None = None
+    status: str = "unreadable"
+    reason: str | None = None
+    fs_hz: float = math.nan
+    band_hz: tuple[float, float] = DEFAULT_BAND_HZ
+    reference: str | None = None
+    confidence: float | None = None
+    mode: str = ""
+    control_max_db: float = math.nan
+    control_rms_db: float = math.nan
+    lateness_p99_s: float = math.nan
+    lateness_max_s: float = math.nan
+    bad_cycles: int = -1
+    rows_lost: int = -1
+    mean_coherence: float = math.nan
+    software: Mapping[str, str] = field(default_factory=dict)
+    config_yaml: str = ""
+    estimate: FrfEstimate | None = None
+
+    @property
+    def used(self) -> bool:
+        """True when the run has an FRF and no reason to leave it out."""
+        return self.reason is None and self.estimate is not None
+
+    @property
+    def label(self) -> str:
+        """`FILE (run RUN_ID)` for messages."""
+        return f"{self.path} (run {self.run_id})"
+
+    def leave_out(self, reason: str) -> RunRecord:
+        """The same record marked as left out for `reason` (its FRF dropped)."""
+        return replace(self, reason=reason, estimate=None)
+
+
+@dataclass(frozen=True)
+class CampaignData:
+    """Every run file found below `root`, in path order."""
+
+    root: Path
+    runs: tuple[RunRecord, ...]
+
+    def used(self) -> dict[str, dict[float, list[RunRecord]]]:
+        """Used runs by scenario, then level (N), each list in repetition order."""
+        groups: dict[str, dict[float, list[RunRecord]]] = {}
+        for run in sorted(self.runs, key=lambda r: (r.repetition, r.run_id)):
+            if run.used:
+                assert run.scenario is not None and run.level_n is not None
+                groups.setdefault(run.scenario, {}).setdefault(run.level_n, []).append(run)
+        return {s: dict(sorted(levels.items())) for s, levels in groups.items()}
+
+    def left_out(self) -> list[RunRecord]:
+        """The runs not used, each with its reason."""
+        return [r for r in self.runs if not r.used]
+
+    def replace_runs(self, runs: tuple[RunRecord, ...]) -> CampaignData:
+        """The same folder with updated records (checks across runs mark some as left out)."""
+        return replace(self, runs=runs)
+
+
+def run_files(root: str | Path) -> list[Path]:
+    """Every `*.h5` below `root` (or `root` itself), `aside/` folders excepted, sorted."""
+    root = Path(root)
+    if root.is_file():
+        return [root]
+    if not root.is_dir():
+        raise CampaignDataError(f"data_dir: expected a folder of run files, got {str(root)!r} "
+                                f"(no such folder)")
+    return sorted(p for p in root.rglob("*.h5") if "aside" not in p.relative_to(root).parts[:-1])
+
+
+def scan_campaign(root: str | Path, settings: RunSettings = RunSettings(), *,
+                  workers: int | None = None) -> CampaignData:
+    """Reduce every run file below `root` (path order) on `workers` processes (default one per
+    core, never more than files); 1 reads them in this process."""
+    files = run_files(root)
+    if not files:
+        raise CampaignDataError(f"data_dir: expected run files (*.h5) below {str(root)!r}, "
+                                f"found none")
+    n = max(1, min(workers or os.cpu_count() or 1, len(files)))
+    base = Path(root) if Path(root).is_dir() else Path(root).parent
+    if n == 1:
+        records = [read_record(p, settings, base) for p in files]
+    else:
+        with ProcessPoolExecutor(n) as pool:
+            records = list(pool.map(read_record, files, [settings] * len(files),
+                                    [base] * len(files)))
+    return CampaignData(root=Path(root), runs=tuple(records))
+
+
+def read_record(path: Path, settings: RunSettings, base: Path | None = None) -> RunRecord:
+    """One run file -> its `RunRecord` (never raises for a bad file: it is left out instead)."""
+    shown = path.relative_to(base) if base is not None and path.is_relative_to(base) else path
+    try:
+        run = read_run(path)
+    except (RunFileError, OSError, KeyError, ValueError) as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        return RunRecord(path=shown, run_id=str(shown), reason=f"unreadable run file: {first}")
+    meta, stop, config = run.metadata, run.stop, _config(run.config_yaml)
+    record = RunRecord(
+        path=shown, run_id=str(meta.get("run_id", shown)), scenario=_text(meta.get("scenario")),
+        level_n=_number(meta.get("level_n")), repetition=int(meta.get("repetition", 0)),
+        campaign=str(meta.get("campaign", "")), damaged=_truth(meta.get("damaged")),
+        friction_force_n=_first_number(meta.get("friction_force_n"),
+                                       config.get("friction_force_n")),
+        status=run.end_status, fs_hz=1.0 / run.cycle_s,
+        band_hz=settings.band_hz or _band(config.get("analysis", {}).get("band_hz")),
+        reference=_text(config.get("reference")),
+        confidence=_number(config.get("analysis", {}).get("confidence")),
+        mode=str(run.start.get("mode", "")),
+        control_max_db=float(stop.get("control_max_deviation_db", math.nan)),
+        control_rms_db=float(stop.get("control_rms_deviation_db", math.nan)),
+        lateness_p99_s=float(stop.get("lateness_p99_s", math.nan)),
+        lateness_max_s=float(stop.get("lateness_max_s", math.nan)),
+        bad_cycles=int(stop.get("bad_cycles", -1)),
+        rows_lost=int(stop.get("rows_dropped", 0)) + int(stop.get("rows_not_recorded", 0)),
+        software={k.removeprefix("software_"): str(v) for k, v in run.start.items()
+                  if k.startswith("software_")},
+        config_yaml=run.config_yaml)
+    reason = _header_problem(record, settings)
+    if reason is not None:
+        return record.leave_out(reason)
+    return _with_frf(record, run, config, settings)
+
+
+def _header_problem(record: RunRecord, settings: RunSettings) -> str | None:
+    if record.scenario is None or record.level_n is None:
+        return "no scenario/level_n in the run's metadata: not a campaign run"
+    if record.status != "complete":
+        return record.status
+    if record.control_max_db > settings.max_control_error_db:
+        return (f"control error: max deviation {record.control_max_db:.2f} dB > "
+                f"max_control_error_db = {settings.max_control_error_db:g} dB")
+    return None
+
+
+def _with_frf(record: RunRecord, run: Any, config: Mapping[str, Any],
+              settings: RunSettings) -> RunRecord:
+    """The run's FRF over the FRF band, or the record left out with the reason."""
+    end = int(run.stop.get("ramp_start_cycle", -1))
+    rows = slice(0, end if end > 0 else None)  # the chirp, without the ramp-down to 0 V
+    try:
+        force, displacement = run.column("force_n")[rows], run.column("displacement_m")[rows]
+    except RunFileError as exc:
+        return record.leave_out(f"unreadable run file: {exc}")
+    for name, values in (("force_n", force), ("displacement_m", displacement)):
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            return record.leave_out(f"NaNs: {bad.size} non-finite samples in {name} "
+                                    f"(rows {bad[0]}-{bad[-1]})")
+    resolution = settings.resolution_hz or _number(
+        config.get("analysis", {}).get("resolution_hz")) or DEFAULT_RESOLUTION_HZ
+    frf_band = settings.frf_band_hz or _excited_band(config, resolution, record.fs_hz)
+    try:
+        estimate = frf_with_coherence(force, displacement, record.fs_hz, window=settings.window,
+                                      estimator=settings.estimator, band_hz=frf_band,
+                                      resolution_hz=resolution)
+    except FrfError as exc:
+        return record.leave_out(f"no FRF: {exc}")
+    lo, hi = record.band_hz
+    in_band = (estimate.f_hz >= lo) & (estimate.f_hz <= hi)
+    if not np.any(in_band):
+        return record.leave_out(f"band_hz: expected bins within {record.band_hz} Hz, the FRF "
+                                f"covers {estimate.f_hz[0]:g}-{estimate.f_hz[-1]:g} Hz")
+    coherence = float(np.mean(estimate.coherence[in_band]))
+    record = replace(record, mean_coherence=coherence, estimate=estimate)
+    if coherence < settings.min_coherence:
+        return record.leave_out(f"low coherence: mean {coherence:.3f} over {lo:g}-{hi:g} Hz "
+                                f"< min_coherence = {settings.min_coherence:g}")
+    return record
+
+
+def _excited_band(config: Mapping[str, Any], resolution: float,
+                  fs_hz: float) -> tuple[float, float]:
+    """The chirp's band from the run's configuration (default 0-10 Hz) within [res, fs / 2]."""
+    chirp = config.get("chirp") or {}
+    lo = max(float(chirp.get("f_start_hz", 0.0)), resolution)
+    return lo, min(float(chirp.get("f_stop_hz", 10.0)), fs_hz / 2)
+
+
+def _config(text: str) -> dict[str, Any]:
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+def _band(value: Any) -> tuple[float, float]:
+    if isinstance(value, list | tuple) and len(value) == 2:
+        return float(value[0]), float(value[1])
+    return DEFAULT_BAND_HZ
+
+
+def _number(value: Any) -> float | None:
+    """A finite number, else None (NaN is the recorder's "not known")."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return None
+    return number if math.isfinite(number) else None
+
+
+def _first_number(*values: Any) -> float | None:
+    return next((n for n in map(_number, values) if n is not None), None)
+
+
+def _text(value: Any) -> str | None:
+    return None if value is None or value == "" else str(value)
+
+
+def _truth(value: Any) -> bool | None:
+    return {"true": True, "false": False}.get(str(value).lower()) if value is not None else None
+

@@ -1,0 +1,265 @@
+"""The analysis of a campaign: runs -> FRF per scenario and level -> z-test against the reference.
+
+    data = scan_campaign("out/paper", RunSettings())
+    result = analyze(data, StudyOptions(reference="safe"))
+    result.detections, result.levels["bolt"][5.0], result.problems, result.partial
+
+Steps (each problem becomes a `Problem` naming the file and run, and the rest goes on):
+1. Checks across runs: every used run must share the reference scenario's sample rate, FRF grid
+   (resolution and excited band) and analysis band; runs that differ are left out.
+2. Per scenario and level: `analysis.damage.combine_repetitions` (mean, spread, coherence); a level
+   with fewer than 2 usable runs has no spread and is reported.
+3. Per other scenario and level: `detect` against the reference at the same level (Eq. 28 and Eq.
+   27), beta = friction force / Q0 where the force is known (`friction_force_n`, else the runs').
+4. Per reference level with >= 4 runs: `false_alarm_split` (a detection there is a false alarm);
+   where every scenario's truth is known (`damaged` metadata), the confusion table.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from importlib.metadata import version as package_version
+from pathlib import Path
+from typing import TypeVar
+
+import numpy as np
+
+from analysis.campaign_data import CampaignData, RunRecord
+from analysis.damage import (
+    DEFAULT_CONFIDENCE,
+    DamageError,
+    Detection,
+    LevelFrf,
+    SigmaMode,
+    SpreadKind,
+    combine_repetitions,
+    confusion,
+    detect,
+    false_alarm_split,
+    z_threshold,
+)
+
+__all__ = ["Problem", "StudyOptions", "StudyResult", "analyze"]
+
+DEFAULT_REFERENCE = "safe"
+T = TypeVar("T")
+
+
+@dataclass(frozen=True)
+class StudyOptions:
+    """Choices of the analysis; None means: from the runs' configuration, else the default.
+
+    reference: the intact scenario; confidence: of the z-test (default 0.997); spread, sigma: the
+    readings of |X_S - X_D| and sigma_S (`analysis.damage`); friction_force_n (N): overrides the
+    runs' own for beta; split: how the reference runs are halved for the false-alarm test.
+    """
+
+    reference: str | None = None
+    confidence: float | None = None
+    spread: SpreadKind = "magnitude"
+    sigma: SigmaMode = "per_frequency"
+    friction_force_n: float | None = None
+    split: str = "interleaved"
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Something that makes the result partial: `where` names the file(s) and run(s)."""
+
+    where: str
+    message: str
+
+    def __str__(self) -> str:
+        return f"{self.where}: {self.message}"
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """What `rig analyze` reports. levels: scenario -> level_n (N) -> LevelFrf; band_hz (Hz)."""
+
+    root: Path
+    reference: str
+    band_hz: tuple[float, float]
+    confidence: float
+    threshold: float
+    fs_hz: float
+    options: StudyOptions
+    levels: dict[str, dict[float, LevelFrf]]
+    detections: list[Detection]
+    false_alarm_tests: list[Detection]
+    confusion: dict[str, object] | None
+    truth: dict[str, bool | None]
+    runs: tuple[RunRecord, ...]
+    problems: list[Problem] = field(default_factory=list)
+    software: dict[str, str] = field(default_factory=dict)
+    config_yaml: str = ""
+
+    @property
+    def partial(self) -> bool:
+        """True when any run, level or comparison was left out."""
+        return bool(self.problems)
+
+
+def analyze(data: CampaignData, options: StudyOptions = StudyOptions()) -> StudyResult:
+    """The whole analysis of the module docstring on already scanned runs."""
+    problems = [Problem(r.label, f"left out: {r.reason}") for r in data.left_out()]
+    reference = options.reference or _most_common(r.reference for r in data.runs) \
+        or DEFAULT_REFERENCE
+    runs, fs_hz = _consistent(data.runs, reference, problems)
+    data = data.replace_runs(runs)
+    used = data.used()
+    band = _most_common(r.band_hz for r in runs if r.used) or (1.0, 7.0)
+    confidence = options.confidence or _most_common(r.confidence for r in runs) \
+        or DEFAULT_CONFIDENCE
+    levels = _levels(used, options, problems)
+    if reference not in used:
+        problems.append(Problem(str(data.root), f"reference scenario {reference!r} not found "
+                                f"among the usable scenarios {sorted(used)}: no detections"))
+    friction = {s: {q: options.friction_force_n or _friction(rs) for q, rs in lv.items()}
+                for s, lv in used.items()}
+    detections = _detections(levels, used, reference, friction, band, confidence, options,
+                             problems)
+    splits = _false_alarms(used.get(reference, {}), reference, friction.get(reference, {}), band,
+                           confidence, options, problems)
+    truth = _truths(runs, reference)
+    table = None
+    if detections + splits and all(truth.get(d.scenario) is not None
+                                   for d in detections + splits):
+        table = confusion(detections + splits, {k: bool(v) for k, v in truth.items()})
+    return StudyResult(
+        root=data.root, reference=reference, band_hz=band, confidence=confidence,
+        threshold=z_threshold(confidence), fs_hz=fs_hz, options=options, levels=levels,
+        detections=detections, false_alarm_tests=splits, confusion=table, truth=truth,
+        runs=runs, problems=problems, software=_software(runs),
+        config_yaml=next((r.config_yaml for r in runs if r.scenario == reference and r.used),
+                         next((r.config_yaml for r in runs if r.config_yaml), "")))
+
+
+def _consistent(runs: tuple[RunRecord, ...], reference: str,
+                problems: list[Problem]) -> tuple[tuple[RunRecord, ...], float]:
+    """Leave out used runs whose sample rate, FRF grid or analysis band differ from the
+    reference's (the most common among the reference runs, else among all runs)."""
+    used = [r for r in runs if r.used]
+    basis = [r for r in used if r.scenario == reference] or used
+    fs = _most_common(r.fs_hz for r in basis)
+    grid = _most_common(_grid_key(r) for r in basis if r.fs_hz == fs)
+    band = _most_common(r.band_hz for r in basis)
+    checked = []
+    for r in runs:
+        reason = None
+        if r.used and r.fs_hz != fs:
+            reason = f"sample rate {r.fs_hz:g} Hz differs from {fs:g} Hz of {reference!r}"
+        elif r.used and _grid_key(r) != grid:
+            reason = (f"frequency grid {_grid_text(_grid_key(r))} differs from "
+                      f"{_grid_text(grid)} of {reference!r} (resolution or excited band)")
+        elif r.used and r.band_hz != band:
+            reason = f"analysis band {r.band_hz} Hz differs from {band} Hz of {reference!r}"
+        if reason is not None:
+            problems.append(Problem(r.label, f"left out: {reason}"))
+            r = r.leave_out(reason)
+        checked.append(r)
+    return tuple(checked), float(fs) if fs is not None else float("nan")
+
+
+def _levels(used: Mapping[str, Mapping[float, list[RunRecord]]], options: StudyOptions,
+            problems: list[Problem]) -> dict[str, dict[float, LevelFrf]]:
+    levels: dict[str, dict[float, LevelFrf]] = {}
+    for scenario, by_level in used.items():
+        for level_n, runs in by_level.items():
+            try:
+                level = combine_repetitions({r.run_id: r.estimate for r in runs if r.estimate},
+                                            spread=options.spread)
+            except DamageError as exc:
+                problems.append(Problem(", ".join(r.label for r in runs),
+                                        f"{scenario} at {level_n:g} N: no spread: {exc}"))
+                continue
+            levels.setdefault(scenario, {})[level_n] = level
+    return levels
+
+
+def _detections(levels: Mapping[str, Mapping[float, LevelFrf]],
+                used: Mapping[str, Mapping[float, list[RunRecord]]], reference: str,
+                friction: Mapping[str, Mapping[float, float | None]], band: tuple[float, float],
+                confidence: float, options: StudyOptions,
+                problems: list[Problem]) -> list[Detection]:
+    detections = []
+    safe_levels = levels.get(reference, {})
+    for scenario, by_level in levels.items():
+        if scenario == reference:
+            continue
+        for level_n, level in by_level.items():
+            where = ", ".join(r.label for r in used[scenario][level_n])
+            if level_n not in safe_levels:
+                if reference in levels:
+                    problems.append(Problem(where, f"{scenario} at {level_n:g} N: no reference "
+                                            f"{reference!r} level at {level_n:g} N to compare"))
+                continue
+            try:
+                detections.append(detect(
+                    safe_levels[level_n], level, scenario=scenario, level_n=level_n,
+                    friction_force_n=friction[scenario][level_n], band_hz=band,
+                    sigma=options.sigma, confidence=confidence))
+            except DamageError as exc:
+                problems.append(Problem(where, f"{scenario} at {level_n:g} N: no decision: {exc}"))
+    return detections
+
+
+def _false_alarms(by_level: Mapping[float, list[RunRecord]], reference: str,
+                  friction: Mapping[float, float | None], band: tuple[float, float],
+                  confidence: float, options: StudyOptions,
+                  problems: list[Problem]) -> list[Detection]:
+    tests = []
+    for level_n, runs in by_level.items():
+        if len(runs) < 4:
+            continue
+        try:
+            tests.append(false_alarm_split(
+                {r.run_id: r.estimate for r in runs if r.estimate}, level_n=level_n,
+                scenario=reference, split=options.split,  # type: ignore[arg-type]
+                spread=options.spread, friction_force_n=friction.get(level_n), band_hz=band,
+                sigma=options.sigma, confidence=confidence))
+        except DamageError as exc:
+            problems.append(Problem(f"{reference} at {level_n:g} N",
+                                    f"no false-alarm test: {exc}"))
+    return tests
+
+
+def _truths(runs: tuple[RunRecord, ...], reference: str) -> dict[str, bool | None]:
+    """scenario -> damaged (None unknown); the reference is intact by definition."""
+    seen: dict[str, set[bool | None]] = {}
+    for r in runs:
+        if r.scenario is not None:
+            seen.setdefault(r.scenario, set()).add(r.damaged)
+    truth = {s: next(iter(v)) if len(v) == 1 else None for s, v in seen.items()}
+    if reference in truth and truth[reference] is None:
+        truth[reference] = False
+    return truth
+
+
+def _friction(runs: list[RunRecord]) -> float | None:
+    return _most_common(r.friction_force_n for r in runs)
+
+
+def _software(runs: tuple[RunRecord, ...]) -> dict[str, str]:
+    """The recording software (most common per package) and this analysis's rig version."""
+    names = sorted({k for r in runs for k in r.software})
+    found = {f"recorded_{k}": _most_common(r.software.get(k) for r in runs) or "?" for k in names}
+    return {"analysis_rig": package_version("rig"), "analysis_numpy": np.__version__, **found}
+
+
+def _grid_key(r: RunRecord) -> tuple[int, float, float]:
+    assert r.estimate is not None
+    f = r.estimate.f_hz
+    return len(f), round(float(f[0]), 9), round(float(f[-1]), 9)
+
+
+def _grid_text(key: tuple[int, float, float] | None) -> str:
+    return "none" if key is None else f"{key[0]} bins {key[1]:g}-{key[2]:g} Hz"
+
+
+def _most_common(values: Iterable[T | None]) -> T | None:
+    """The most frequent non-None value (first seen on ties), None if there is none."""
+    counts = Counter(v for v in values if v is not None)
+    return counts.most_common(1)[0][0] if counts else None
