@@ -343,22 +343,18 @@ def _terms(eigenvalues: NDArray[np.complex128], weights: NDArray[np.complex128]
     return list(zip(eigenvalues.tolist(), weights.tolist(), strict=True))
 
 
-def _evaluate(terms: list[tuple[complex, complex]], c: complex, dt: float) -> tuple[float, float]:
-    """Re sum w e^{l dt} + Im(c e^{i dt}) and its derivative (plain complex arithmetic: faster
-    than numpy for a few terms)."""
-    value = slope = 0j
+def _evaluate(terms: list[tuple[complex, complex]], c: complex, dt: float
+              ) -> tuple[float, float, float]:
+    """F = Re sum w e^{l dt} + Im(c e^{i dt}) and its first two derivatives (plain complex
+    arithmetic: faster than numpy for a few terms)."""
+    value = slope = curvature = 0j
     for eigenvalue, weight in terms:
         e = cmath.exp(eigenvalue * dt) * weight
         value += e
         slope += eigenvalue * e
+        curvature += eigenvalue * eigenvalue * e
     ph = c * complex(math.cos(dt), math.sin(dt))
-    return value.real + ph.imag, slope.real + ph.real
-
-
-def _first_crossing(values: NDArray[np.float64], positive: bool) -> int:
-    """Index of the first grid value <= 0 (`positive`: looking for the end of a positive run)."""
-    hits = np.flatnonzero(values <= 0.0 if positive else values > 0.0)
-    return int(hits[0]) if hits.size else -1
+    return value.real + ph.imag, slope.real + ph.real, curvature.real - ph.imag
 
 
 def _grid(system: LinearSystem, start: float, end: float) -> tuple[NDArray[np.float64], int]:
@@ -370,73 +366,85 @@ def _grid(system: LinearSystem, start: float, end: float) -> tuple[NDArray[np.fl
     return np.append(times, end), count
 
 
+def _first_root(system: LinearSystem, r: NDArray[np.complex128], c: complex, start: float,
+                end: float, branches: list[tuple[float, float]]) -> tuple[float, int] | None:
+    """The first tau in (start, end] where one of g_b = sigma_b F + kappa_b (>= 0 at `start`)
+    reaches 0, and which b; F(tau) = Re sum r e^{L (tau - start)} + Im(c e^{i (tau - start)}).
+
+    A sign change between two grid points is bracketed there; a dip below 0 between two grid
+    points (a grazing event the grid does not see) is found at the local minimum of g_b, where
+    its derivative changes sign. Only a dip inside the first grid step can be missed.
+    """
+    terms = _terms(system.eigenvalues, r)
+    times, count = _grid(system, start, end)
+    rows = system.table[1:count + 1]
+    phasors = c * system.phasors[1:count + 1]
+    f, df = np.empty(count + 1), np.empty(count + 1)
+    f[:count] = (rows @ r).real + phasors.imag
+    df[:count] = (rows @ (system.eigenvalues * r)).real + phasors.real
+    f[count], df[count], _ = _evaluate(terms, c, end - start)
+    found: tuple[float, int] | None = None
+    for index, (sigma, kappa) in enumerate(branches):
+
+        def g(tau: float, sigma: float = sigma, kappa: float = kappa) -> tuple[float, float]:
+            value, slope, _ = _evaluate(terms, c, tau - start)
+            return sigma * value + kappa, sigma * slope
+
+        def dg(tau: float, sigma: float = sigma) -> tuple[float, float]:
+            _, slope, curvature = _evaluate(terms, c, tau - start)
+            return sigma * slope, sigma * curvature
+
+        root = _branch_root(g, dg, start, times, sigma * f + kappa, sigma * df)
+        if root is not None and (found is None or root < found[0]):
+            found = (root, index)
+    return found
+
+
+def _branch_root(g: Scalar, dg: Scalar, start: float, times: NDArray[np.float64],
+                 values: NDArray[np.float64], slopes: NDArray[np.float64]) -> float | None:
+    """`_first_root` for one function g, given its values and slopes at `times`."""
+    hits = np.flatnonzero(values <= 0.0)
+    k = int(hits[0]) if hits.size else values.size
+    pairs = max(k - 1, 0)  # grid intervals wholly before the first sign change
+    for m in np.flatnonzero((slopes[:pairs] < 0.0) & (slopes[1:pairs + 1] > 0.0)):
+        bottom = _refine(dg, times[m], times[m + 1], slopes[m], slopes[m + 1])
+        low = g(bottom)[0]
+        if low <= 0.0:
+            return _refine(g, times[m], bottom, values[m], low)
+    if k == values.size:
+        return None
+    if k > 0:
+        return _refine(g, times[k - 1], times[k], values[k - 1], values[k])
+    left, f_left = start, g(start)[0]
+    width = times[0] - start
+    for _ in range(40):  # the phase starts at g = 0: find a point where g > 0 first
+        if f_left > 0.0:
+            return _refine(g, left, times[0], f_left, values[0])
+        width *= 0.5
+        left = start + width
+        f_left = g(left)[0]
+    return start
+
+
 def _slip_stop(systems: PhaseSystems, start: float, end: float, q: NDArray[np.complex128],
                s: int) -> float | None:
     """First tau in (start, end] where s x_j' reaches 0, or None."""
     system, row = systems.slip, systems.n + systems.j
-    r = system.vectors[row] * q
     c = system.harmonic[row] * complex(math.cos(start), math.sin(start))
-    terms = _terms(system.eigenvalues, r)
-
-    def velocity(tau: float) -> tuple[float, float]:
-        value, slope = _evaluate(terms, c, tau - start)
-        return s * value, s * slope
-
-    times, count = _grid(system, start, end)
-    values = np.empty(count + 1)
-    values[:count] = s * ((system.table[1:count + 1] @ r).real
-                          + (c * system.phasors[1:count + 1]).imag)
-    values[count] = velocity(end)[0]
-    k = _first_crossing(values, positive=True)
-    if k < 0:
-        return None
-    left = start if k == 0 else times[k - 1]
-    f_left = velocity(left)[0]
-    if f_left <= 0.0:  # the phase starts at x_j' = 0: find a point where s x_j' > 0 first
-        width = times[0] - start
-        for _ in range(40):
-            width *= 0.5
-            f_left = velocity(start + width)[0]
-            if f_left > 0.0:
-                left = start + width
-                break
-        else:
-            return start
-    return _refine(velocity, left, times[k], f_left, values[k])
+    found = _first_root(system, system.vectors[row] * q, c, start, end, [(float(s), 0.0)])
+    return None if found is None else found[0]
 
 
 def _breakaway(systems: PhaseSystems, beta: float, start: float, end: float,
                q: NDArray[np.complex128], x_stuck: float) -> float | None:
     """First tau in (start, end] where |lam| reaches mu beta while stuck, or None."""
-    system, level = systems.stick, systems.mu * beta
-    r = systems.hold_modal * q
+    level = systems.mu * beta
     c = systems.hold_harmonic * complex(math.cos(start), math.sin(start))
     offset = systems.hold_static * x_stuck
-    terms = _terms(system.eigenvalues, r)
-
-    def hold(tau: float) -> tuple[float, float]:
-        value, slope = _evaluate(terms, c, tau - start)
-        return value + offset, slope
-
-    times, count = _grid(system, start, end)
-    values = np.empty(count + 1)
-    values[:count] = ((system.table[1:count + 1] @ r).real
-                      + (c * system.phasors[1:count + 1]).imag + offset)
-    values[count] = hold(end)[0]
-    k = _first_crossing(np.abs(values) - level, positive=False)
-    if k < 0:
-        return None
-    sign = 1.0 if values[k] > 0 else -1.0
-
-    def excess(tau: float) -> tuple[float, float]:
-        value, slope = hold(tau)
-        return sign * value - level, sign * slope
-
-    left = start if k == 0 else times[k - 1]
-    f_left = excess(left)[0]
-    if f_left > 0.0:  # already at the level when the stick began (a grazing stop)
-        return left
-    return _refine(excess, left, times[k], f_left, sign * values[k] - level)
+    # lam = F + offset: level - lam >= 0 and level + lam >= 0 while stuck
+    found = _first_root(systems.stick, systems.hold_modal * q, c, start, end,
+                        [(-1.0, level - offset), (1.0, level + offset)])
+    return None if found is None else found[0]
 
 
 def _saltation(f_before: NDArray[np.float64], f_after: NDArray[np.float64],
