@@ -1,0 +1,208 @@
+"""The outputs of `rig analyze`: a self-contained HTML report and a JSON summary of a `StudyResult`.
+
+`write_html(result, path)`: one file, figures embedded as PNG data URIs (no other file, no network),
+sections: status and problems, decisions (table and error figure), FRFs per scenario (Fig. 15 of
+the paper: safe against damaged with the +-sigma band), coherence, control and data quality per run,
+settings, configuration and software versions.
+
+`summary(result)` (what `write_json` writes; NaN becomes null):
+- `detections`: [{scenario, level_n (N), beta, error, threshold, detected, repetitions,
+  reference_repetitions, error_eq27}], one per damaged scenario and level;
+- `frfs`: {scenario: {level ("5" for 5 N): {frequency (Hz), magnitude (|mean|, m/N), phase (rad),
+  coherence, spread (std over repetitions, in `spread_kind` units), repetitions, run_ids,
+  left_out}}};
+- `false_alarm_tests`, `confusion` (null unless every scenario's truth is known), `runs` (data
+  quality per run), `problems`, `partial`, `settings`, `software`, `units`.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+from dataclasses import asdict
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from analysis import report_figures as figures
+from analysis.damage import Detection, LevelFrf
+from analysis.study import StudyResult
+
+__all__ = ["summary", "write_html", "write_json"]
+
+UNITS = {"frequency": "Hz", "magnitude": "m/N", "phase": "rad", "level_n": "N", "beta": "1",
+         "error": "1", "threshold": "1", "error_eq27": "m/N (dB for spread 'db')"}
+
+
+def summary(result: StudyResult) -> dict[str, Any]:
+    """The JSON summary of the module docstring (plain lists, dicts, numbers, strings)."""
+    return _plain({
+        "partial": result.partial,
+        "problems": [str(p) for p in result.problems],
+        "detections": [asdict(d) for d in result.detections],
+        "false_alarm_tests": [asdict(d) for d in result.false_alarm_tests],
+        "confusion": result.confusion,
+        "truth": result.truth,
+        "frfs": {s: {f"{q:g}": _level_json(level) for q, level in levels.items()}
+                 for s, levels in result.levels.items()},
+        "runs": [_run_json(r) for r in result.runs],
+        "settings": _settings(result),
+        "software": result.software,
+        "units": UNITS,
+    })
+
+
+def write_json(result: StudyResult, path: str | Path) -> None:
+    """Write `summary(result)` to `path` (strict JSON)."""
+    Path(path).write_text(json.dumps(summary(result), indent=1, allow_nan=False) + "\n")
+
+
+def _level_json(level: LevelFrf) -> dict[str, Any]:
+    return {"frequency": level.f_hz, "magnitude": np.abs(level.mean),
+            "phase": np.angle(level.mean), "coherence": level.coherence,
+            "spread": level.spread, "spread_kind": level.spread_kind,
+            "repetitions": level.n_used, "run_ids": list(level.run_ids),
+            "left_out": [list(x) for x in level.left_out]}
+
+
+def _run_json(r: Any) -> dict[str, Any]:
+    return {"run_id": r.run_id, "file": str(r.path), "scenario": r.scenario,
+            "level_n": r.level_n, "repetition": r.repetition, "status": r.status,
+            "used": r.used, "left_out_reason": r.reason, "fs_hz": r.fs_hz,
+            "control_max_db": r.control_max_db, "control_rms_db": r.control_rms_db,
+            "lateness_p99_s": r.lateness_p99_s, "lateness_max_s": r.lateness_max_s,
+            "bad_cycles": r.bad_cycles, "rows_lost": r.rows_lost,
+            "mean_coherence": r.mean_coherence, "mode": r.mode}
+
+
+def _settings(result: StudyResult) -> dict[str, Any]:
+    first = next((r.estimate for r in result.runs if r.estimate is not None), None)
+    return {"data_dir": str(result.root), "reference": result.reference,
+            "band_hz": list(result.band_hz), "confidence": result.confidence,
+            "threshold": result.threshold, "fs_hz": result.fs_hz,
+            "spread": result.options.spread, "sigma": result.options.sigma,
+            "split": result.options.split, "friction_force_n": result.options.friction_force_n,
+            "estimator": first.estimator if first else None,
+            "nperseg": first.nperseg if first else None,
+            "noverlap": first.noverlap if first else None,
+            "window": first.window if first else None,
+            "resolution_hz": first.fs_hz / first.nperseg if first else None}
+
+
+def _plain(value: Any) -> Any:
+    """numpy -> lists and floats, NaN/inf -> None, tuples -> lists, keys -> str."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, np.generic):
+        return _plain(value.item())
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+# -- HTML ------------------------------------------------------------------------------------------
+
+STYLE = """body{font-family:sans-serif;margin:2em;max-width:1100px}table{border-collapse:collapse;
+font-size:0.85em}td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}th{background:#eee}
+td.l{text-align:left}.bad{color:#b00}.ok{color:#070}img{max-width:100%}pre{background:#f6f6f6;
+padding:1em;font-size:0.8em;overflow:auto}"""
+
+
+def write_html(result: StudyResult, path: str | Path) -> None:
+    """Write the self-contained report of the module docstring to `path`."""
+    Path(path).write_text(render_html(result), encoding="utf-8")
+
+
+def render_html(result: StudyResult) -> str:
+    """The report as one HTML string."""
+    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>rig analyze: "
+             f"{_e(result.root)}</title><style>{STYLE}</style></head><body>",
+             f"<h1>Damage detection: {_e(result.root)}</h1>", _status(result),
+             "<h2>Decisions</h2>", _decisions(result)]
+    if result.detections or result.false_alarm_tests:
+        parts.append(_figure(figures.error_figure(result), "error against level and beta"))
+    parts.append("<h2>FRFs per scenario</h2>")
+    for scenario in result.levels:
+        parts += [f"<h3>{_e(scenario)}</h3>", _figure(figures.frf_figure(result, scenario),
+                                                      f"FRF of {scenario}")]
+    if result.levels:
+        parts += ["<h2>Coherence</h2>", _figure(figures.coherence_figure(result), "coherence")]
+    parts += ["<h2>Control and data quality per run</h2>"]
+    if any(math.isfinite(r.control_max_db) for r in result.runs):
+        parts.append(_figure(figures.control_figure(result), "control quality"))
+    parts += [_runs_table(result), "<h2>Settings</h2>", _pairs(_settings(result)),
+              "<h2>Software</h2>", _pairs(result.software),
+              "<h2>Configuration (reference run)</h2>", f"<pre>{_e(result.config_yaml)}</pre>",
+              f"<p>Written {datetime.now(UTC).isoformat(timespec='seconds')}</p></body></html>"]
+    return "\n".join(parts)
+
+
+def _status(result: StudyResult) -> str:
+    used = sum(r.used for r in result.runs)
+    head = (f"<p><b class='{'bad' if result.partial else 'ok'}'>"
+            f"{'PARTIAL result' if result.partial else 'Complete result'}</b>: {used} of "
+            f"{len(result.runs)} runs used; reference {_e(result.reference)!s}; band "
+            f"{result.band_hz[0]:g}-{result.band_hz[1]:g} Hz; z = {result.threshold:.3f} at "
+            f"{100 * result.confidence:g} % confidence.</p>")
+    if not result.problems:
+        return head
+    items = "".join(f"<li>{_e(p)}</li>" for p in result.problems)
+    return head + f"<p>Problems (each left out, the rest analysed):</p><ul class='bad'>{items}</ul>"
+
+
+def _decisions(result: StudyResult) -> str:
+    def rows(tests: list[Detection]) -> str:
+        return "".join(
+            f"<tr><td class='l'>{_e(d.scenario)}</td><td>{d.level_n:g}</td>"
+            f"<td>{'-' if d.beta is None else f'{d.beta:.3g}'}</td><td>{d.error:.3g}</td>"
+            f"<td>{d.threshold:.3f}</td><td class='{'bad' if d.detected else 'ok'}'>"
+            f"{'DETECTED' if d.detected else 'not detected'}</td><td>{d.repetitions}</td>"
+            f"<td>{d.reference_repetitions}</td><td>{d.error_eq27:.3g}</td></tr>" for d in tests)
+    header = ("<tr><th>scenario</th><th>Q0 (N)</th><th>beta</th><th>eps (Eq. 28)</th><th>z</th>"
+              "<th>decision</th><th>reps</th><th>reference reps</th><th>Eq. 27</th></tr>")
+    out = f"<table>{header}{rows(result.detections)}</table>" if result.detections else \
+        "<p class='bad'>No decisions (see the problems above).</p>"
+    if result.false_alarm_tests:
+        out += ("<p>False-alarm tests: the reference's repetitions split in two "
+                f"({_e(result.options.split)}); a detection here is a false alarm.</p>"
+                f"<table>{header}{rows(result.false_alarm_tests)}</table>")
+    if result.confusion is not None:
+        out += "<p>Against the known truth:</p>" + _pairs(result.confusion)
+    return out
+
+
+def _runs_table(result: StudyResult) -> str:
+    header = ("<tr><th>run</th><th>file</th><th>status</th><th>used</th><th>fs (Hz)</th>"
+              "<th>control max (dB)</th><th>control RMS (dB)</th><th>lateness p99 (us)</th>"
+              "<th>lateness max (us)</th><th>lost frames</th><th>rows lost</th>"
+              "<th>coherence</th></tr>")
+    body = "".join(
+        f"<tr><td class='l'>{_e(r.run_id)}</td><td class='l'>{_e(r.path)}</td>"
+        f"<td class='l'>{_e(r.status)}</td><td class='l {'ok' if r.used else 'bad'}'>"
+        f"{'yes' if r.used else _e(r.reason)}</td><td>{r.fs_hz:g}</td>"
+        f"<td>{r.control_max_db:.2f}</td><td>{r.control_rms_db:.2f}</td>"
+        f"<td>{1e6 * r.lateness_p99_s:.0f}</td><td>{1e6 * r.lateness_max_s:.0f}</td>"
+        f"<td>{r.bad_cycles}</td><td>{r.rows_lost}</td><td>{r.mean_coherence:.3f}</td></tr>"
+        for r in result.runs)
+    return f"<table>{header}{body}</table>"
+
+
+def _pairs(values: dict[str, Any]) -> str:
+    rows = "".join(f"<tr><th>{_e(k)}</th><td class='l'>{_e(v)}</td></tr>"
+                   for k, v in values.items())
+    return f"<table>{rows}</table>"
+
+
+def _figure(fig: Any, alt: str) -> str:
+    return f"<p><img alt='{_e(alt)}' src='{figures.png_data_uri(fig)}'></p>"
+
+
+def _e(value: object) -> str:
+    return html.escape(str(value))
