@@ -32,6 +32,7 @@ EXIT_INPUT = 2
 """Exit code for bad input (configuration, parameters, usage), as click uses for usage errors."""
 
 PLOT_SUFFIXES = (".png", ".pdf", ".svg")
+PROJECT_PACKAGES = ("rig", "sim", "analysis")
 
 
 def fail(lines: list[str]) -> NoReturn:
@@ -45,14 +46,17 @@ def fail(lines: list[str]) -> NoReturn:
 def input_errors() -> Iterator[None]:
     """Turn the project's input errors into messages on stderr and exit code 2.
 
-    By the project's convention every input error is a `ValueError` subclass whose message names
-    the parameter (`sim.model.ModelError`, the studies' errors, ...); a `sim.configfile.ConfigError`
+    By the project's convention every input error is a `ValueError` subclass defined in the
+    project (`PROJECT_PACKAGES`) whose message names the parameter (`sim.model.ModelError`, the
+    studies' errors, ...); other ValueErrors propagate as bugs. A `sim.configfile.ConfigError`
     carries one line per problem in `.problems` (FILE:LINE: key: message (got value)), all printed.
     An `OSError` (an output file that cannot be written) is reported the same way.
     """
     try:
         yield
     except ValueError as exc:
+        if type(exc).__module__.split(".")[0] not in PROJECT_PACKAGES:
+            raise  # a plain ValueError (numpy, ...) is a bug: keep its traceback, exit 1
         problems = getattr(exc, "problems", None)
         fail(list(problems) if problems else [f"error: {exc}"])
     except OSError as exc:  # an output file that cannot be written

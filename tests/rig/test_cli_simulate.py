@@ -296,3 +296,15 @@ def test_every_config_problem_is_printed(tmp_path):
     lines = result.stderr.strip().splitlines()
     assert lines == [f"{path}:3: groups.lambda: Input should be greater than or equal to 0 "
                      f"(got -1)", f"{path}:7: groups.bogus: unknown key (got 3)"]
+
+
+def test_a_foreign_value_error_is_a_bug_not_bad_input(monkeypatch):
+    import rig.simulate
+
+    def broken(model):
+        raise ValueError("operands could not be broadcast")  # what numpy raises
+
+    monkeypatch.setattr(rig.simulate, "modal_study", broken)
+    result = run("simulate", "modal", FIG2)
+    assert result.exit_code == 1
+    assert isinstance(result.exception, ValueError)
