@@ -13,10 +13,13 @@ feedforward, or the constant `initial_drive_v_per_n`) and `c` a dimensionless co
 (N), both over the same tracking window (the last whole chirp period of phase). Their ratio is the
 gain of the plant relative to the profile, measured without lag between cause and effect, so
 `c = c_goal` would hold the target after one window whatever the plant's gain. `c` follows `c_goal`
-in the log domain, first-order with time constant `correction_time_windows` windows (0: at once) and
-no faster than `max_correction_db_per_s`. With a good profile `c` stays near 1 and only slow drifts
-are corrected; without one the controller is an estimate-and-invert loop whose error comes from the
-plant's gain changing within one window (a resonance's force drop-out swept fast).
+in the log domain, first-order with a time constant of `correction_time_windows` windows (default 0:
+at once) or, with a feedforward profile, `correction_time_windows_learned` (default 4), and never
+faster than `max_correction_db_per_s`. Without a profile the controller is an estimate-and-invert
+loop whose error comes from the plant's gain changing within one window (a resonance's force
+drop-out swept fast). With a good profile `c` stays near 1 and only slow drifts are corrected:
+inverting at once there would chase the cycle-to-cycle scatter of stick-slip, which does not repeat
+and which reacting to only adds to.
 
 Learning (`DriveProfile.learn`) is iterative learning control over repetitions of the same chirp:
 the drive a run applied, corrected by the error it achieved, becomes the next run's `P(f)`.
@@ -79,6 +82,7 @@ class ControlConfig(StrictModel):
     tracking_max_window_s: Annotated[float, Field(gt=0, le=60, allow_inf_nan=False)] = 4.0
     initial_drive_v_per_n: Positive = 0.1     # drive per N of target without a profile, V/N
     correction_time_windows: NonNegative = 0.0  # time constant of the correction, in windows
+    correction_time_windows_learned: NonNegative = 4.0  # the same with a feedforward profile
     max_correction_db_per_s: Positive = 40.0
     drive_limit_v: Positive = 10.0            # the controller never asks for more amplitude, V
     quality_band_hz: tuple[NonNegative, NonNegative] = (1.0, 10.0)  # where quality is measured
@@ -114,7 +118,8 @@ class ForceController:
         self._constant_v_per_n = config.initial_drive_v_per_n
         self._limit_v = config.drive_limit_v
         self._max_step = config.max_correction_db_per_s * _NEPER_PER_DB * cycle_s
-        self._tau_windows = config.correction_time_windows
+        self._tau_windows = (config.correction_time_windows if feedforward is None
+                             else config.correction_time_windows_learned)
         self.reset()
 
     def reset(self) -> None:

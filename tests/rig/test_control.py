@@ -313,9 +313,9 @@ def _coulomb(v: float, force: float, mass: float, kinetic: float, static: float,
 
 
 def _run(level_n: float, chirp: ChirpConfig, feedforward: DriveProfile | None = None,
-         seed: int = 0) -> dict[str, np.ndarray]:
+         seed: int = 0, control: ControlConfig | None = None) -> dict[str, np.ndarray]:
     plant = LabPlant(seed)
-    ex = Excitation(chirp, ControlConfig(), level_n, CYCLE_S, feedforward)
+    ex = Excitation(chirp, control or ControlConfig(), level_n, CYCLE_S, feedforward)
     n = round(ex.duration_s / CYCLE_S)
     rec = np.empty((n, 6))
     force = 0.0
@@ -331,11 +331,12 @@ def _run(level_n: float, chirp: ChirpConfig, feedforward: DriveProfile | None = 
             "measured_amp_n": tracked_amplitude(ph, measured, centered=True)}
 
 
-def _campaign(level_n: float, chirp: ChirpConfig, runs: int) -> list[dict]:  # type: ignore[type-arg]
+def _campaign(level_n: float, chirp: ChirpConfig, runs: int,
+              control: ControlConfig | None = None) -> list[dict]:  # type: ignore[type-arg]
     """`runs` repetitions of one level, each learning from the one before (measured force)."""
     profile, out = None, []
     for rep in range(runs):
-        r = _run(level_n, chirp, profile, seed=rep)
+        r = _run(level_n, chirp, profile, seed=rep, control=control)
         q = control_quality(r["freq_hz"], r["true_amp_n"], r["target_n"])
         qb = control_quality(r["freq_hz"], r["true_amp_n"], r["target_n"], resolution_hz=0.05)
         out.append({"quality": q, "binned": qb})
@@ -357,17 +358,19 @@ def test_lab_plant_force_drops_out_at_its_resonance() -> None:
     assert 20 * math.log10(force_per_volt(2.62) / force_per_volt(1.5)) < -3.0
 
 
-def test_closed_loop_meets_the_target_at_the_hardest_level_and_learning_helps() -> None:
-    """1 N: the structure stays stuck (3 % damping: the sharpest drop-out), the actuator's 0.2 N
-    friction is a fifth of the level. First run within 0.5 dB, RMS <= 0.1 dB; learning from it
-    shrinks the error. What is left after learning is cycle-to-cycle scatter of the actuator's
-    stick-slip near 8.7 Hz, not repeatable and so not learnable; per 0.05 Hz bin (what the FRF
-    sees) the learned run is within 0.25 dB."""
+def test_closed_loop_meets_the_targets_at_the_hardest_level() -> None:
+    """1 N: the structure stays stuck (3 % damping: the sharpest drop-out) and the actuator's
+    0.2 N friction is a fifth of the level. The first run is within 0.5 dB over 1-10 Hz with RMS
+    <= 0.1 dB, the third (learned from the first two) within 0.25 dB. Its leftover is the
+    actuator's stick-slip scattering from one cycle to the next near 8.7 Hz: inverting the
+    estimate at once there (correction_time_windows_learned = 0) doubles it."""
     runs = _campaign(1.0, ChirpConfig(), 3)
     first, third = runs[0]["quality"], runs[2]["quality"]
     assert first.max_abs_db <= 0.5 and first.rms_db <= 0.1
-    assert third.max_abs_db < first.max_abs_db and third.rms_db < 0.7 * first.rms_db
-    assert runs[2]["binned"].max_abs_db <= 0.25
+    assert third.max_abs_db <= 0.25 and third.rms_db <= 0.5 * first.rms_db
+    assert runs[2]["binned"].max_abs_db <= 0.1
+    impatient = _campaign(1.0, ChirpConfig(), 3, ControlConfig(correction_time_windows_learned=0))
+    assert impatient[2]["quality"].max_abs_db > 1.5 * third.max_abs_db
 
 
 @pytest.mark.slow
