@@ -5,8 +5,8 @@
     result.detections, result.levels["bolt"][5.0], result.problems, result.partial
 
 Steps (each problem becomes a `Problem` naming the file and run, and the rest goes on):
-1. Checks across runs: every used run must share the reference scenario's sample rate, FRF grid
-   (resolution and excited band) and analysis band; runs that differ are left out.
+1. Checks across runs: run_ids are unique, and every used run must share the reference scenario's
+   sample rate, FRF grid (resolution and excited band) and analysis band; others are left out.
 2. Per scenario and level: `analysis.damage.combine_repetitions` (mean, spread, coherence); a level
    with fewer than 2 usable runs has no spread and is reported.
 3. Per other scenario and level: `detect` against the reference at the same level (Eq. 28 and Eq.
@@ -139,17 +139,19 @@ def analyze(data: CampaignData, options: StudyOptions = StudyOptions()) -> Study
 
 def _consistent(runs: tuple[RunRecord, ...], reference: str,
                 problems: list[Problem]) -> tuple[tuple[RunRecord, ...], float]:
-    """Leave out used runs whose sample rate, FRF grid or analysis band differ from the
-    reference's (the most common among the reference runs, else among all runs)."""
+    """Leave out used runs with a run_id seen before, or whose sample rate, FRF grid or analysis
+    band differ from the reference's (the most common among the reference runs, else all runs)."""
     used = [r for r in runs if r.used]
     basis = [r for r in used if r.scenario == reference] or used
     fs = _most_common(r.fs_hz for r in basis)
     grid = _most_common(_grid_key(r) for r in basis if r.fs_hz == fs)
     band = _most_common(r.band_hz for r in basis)
-    checked = []
+    checked, seen = [], {}
     for r in runs:
         reason = None
-        if r.used and r.fs_hz != fs:
+        if r.used and r.run_id in seen:
+            reason = f"duplicate run_id {r.run_id!r}: also in {seen[r.run_id]}"
+        elif r.used and r.fs_hz != fs:
             reason = f"sample rate {r.fs_hz:g} Hz differs from {fs:g} Hz of {reference!r}"
         elif r.used and _grid_key(r) != grid:
             reason = (f"frequency grid {_grid_text(_grid_key(r))} differs from "
@@ -159,6 +161,8 @@ def _consistent(runs: tuple[RunRecord, ...], reference: str,
         if reason is not None:
             problems.append(Problem(r.label, f"left out: {reason}"))
             r = r.leave_out(reason)
+        elif r.used:
+            seen[r.run_id] = r.path
         checked.append(r)
     return tuple(checked), float(fs) if fs is not None else float("nan")
 

@@ -7,8 +7,9 @@ of `rig.manifest` (runs/<scenario>/L<i>-<Q0>N/rep<r>.h5) with the metadata keys 
 
 `SdofBackend`: force F = gain x drive (held over the cycle, zero-order hold), m x'' + c x' + k x = F
 integrated exactly over each cycle; the inputs returned are F and x at the end of the cycle, plus
-Gaussian sensor noise (seeded). Its FRF is x / F = 1 / (k - m w^2 + j c w) up to the hold's half
-cycle delay (`analytic_frf`).
+Gaussian sensor noise (seeded). Its FRF is x / F = 1 / (k - m w^2 + j c w) (`analytic_frf`) times
+exp(+j w T / 2) to first order in the cycle T: a row's displacement is the end of the cycle over
+which its force was held, half a cycle after the force's midpoint.
 """
 
 from __future__ import annotations
