@@ -34,6 +34,7 @@ import cmath
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -54,16 +55,52 @@ class EventLimitError(ValueError):
     """More than 10000 stick/slip events in one period at this (rho, beta)."""
 
 
-def _state_matrix(mass: NDArray[np.float64], stiffness: NDArray[np.float64],
-                  damping: NDArray[np.float64], rho: float) -> NDArray[np.float64]:
-    """A of z' = A z for rho^2 M x'' + rho C x' + K x = 0, z = (x, x')."""
-    m = mass.shape[0]
-    inv_mass = np.linalg.inv(mass) if m else mass
-    state = np.zeros((2 * m, 2 * m))
-    state[:m, m:] = np.eye(m)
-    state[m:, :m] = -inv_mass @ stiffness / rho**2
-    state[m:, m:] = -inv_mass @ damping / rho
-    return state
+@dataclass(frozen=True)
+class _Operator:
+    """The rho-independent parts of one phase's equation, rho^2 M x'' + rho C x' + K x =
+    sin(tau) b - p u: M^-1 K, M^-1 C, the force b and the static response to the unit load."""
+
+    mass: NDArray[np.float64]
+    stiffness: NDArray[np.float64]
+    damping: NDArray[np.float64]
+    force: NDArray[np.float64]
+    mass_stiffness: NDArray[np.float64]  # M^-1 K
+    mass_damping: NDArray[np.float64]  # M^-1 C
+    static: NDArray[np.float64]  # (2m,): (-K^-1 u, 0)
+
+    @classmethod
+    def of(cls, mass: NDArray[np.float64], stiffness: NDArray[np.float64],
+           damping: NDArray[np.float64], force: NDArray[np.float64],
+           load: NDArray[np.float64]) -> _Operator:
+        m = mass.shape[0]
+        inv_mass = np.linalg.inv(mass) if m else mass
+        static = -np.linalg.solve(stiffness, load) if m else np.zeros(0)
+        return cls(mass, stiffness, damping, force, inv_mass @ stiffness, inv_mass @ damping,
+                   np.concatenate([static, np.zeros(m)]))
+
+    def state_matrix(self, rho: float) -> NDArray[np.float64]:
+        """A of z' = A z for rho^2 M x'' + rho C x' + K x = 0, z = (x, x')."""
+        m = self.mass.shape[0]
+        state = np.zeros((2 * m, 2 * m))
+        state[:m, m:] = np.eye(m)
+        state[m:, :m] = -self.mass_stiffness / rho**2
+        state[m:, m:] = -self.mass_damping / rho
+        return state
+
+    def amplitude(self, rho: float) -> NDArray[np.complex128]:
+        """X = (K - rho^2 M + i rho C)^-1 b; `ModelError` at an undamped resonance."""
+        m = self.mass.shape[0]
+        if not m:
+            return np.zeros(0, dtype=complex)
+        try:
+            out = np.linalg.solve(self.stiffness - rho**2 * self.mass + 1j * rho * self.damping,
+                                  self.force.astype(complex))
+        except np.linalg.LinAlgError:
+            out = np.full(m, np.inf + 0j)
+        if not np.all(np.isfinite(out)):
+            raise ModelError(f"rho: expected a frequency ratio away from an undamped natural "
+                             f"frequency, got {rho!r}")
+        return out
 
 
 @dataclass(frozen=True)
@@ -80,34 +117,23 @@ class LinearSystem:
     phasors: NDArray[np.complex128]  # (k,) exp(i step k)
 
     @classmethod
-    def build(cls, mass: NDArray[np.float64], stiffness: NDArray[np.float64],
-              damping: NDArray[np.float64], rho: float, force: NDArray[np.float64],
-              load: NDArray[np.float64]) -> LinearSystem:
-        """Decompose the phase; `ModelError` if it is defective or resonant without damping."""
-        m = mass.shape[0]
-        state = _state_matrix(mass, stiffness, damping, rho)
-        eigenvalues, vectors = np.linalg.eig(state)
+    def build(cls, operator: _Operator, rho: float, amplitude: NDArray[np.complex128]
+              ) -> LinearSystem:
+        """Decompose the phase at `rho` (`amplitude`: its FRF); `ModelError` if defective."""
+        m = operator.mass.shape[0]
+        eigenvalues, vectors = np.linalg.eig(operator.state_matrix(rho))
         eigenvalues = eigenvalues.astype(complex)
         vectors = vectors.astype(complex)
         inverse = np.linalg.inv(vectors) if m else vectors
         if m and np.linalg.norm(vectors) * np.linalg.norm(inverse) > _MAX_DEFECT:
             raise ModelError(f"damping: expected a diagonalizable phase system at rho = {rho!r} "
                              "(no critically damped mode), got a defective one")
-        try:
-            amplitude = np.linalg.solve(stiffness - rho**2 * mass + 1j * rho * damping,
-                                        force.astype(complex)) if m else np.zeros(0, complex)
-        except np.linalg.LinAlgError:
-            amplitude = np.full(m, np.inf)
-        if not np.all(np.isfinite(amplitude)):
-            raise ModelError(f"rho: expected a frequency ratio away from an undamped natural "
-                             f"frequency, got {rho!r}")
-        static = -np.linalg.solve(stiffness, load) if m else np.zeros(0)
         fastest = max(1.0, float(np.abs(eigenvalues).max(initial=0.0)))
         step = TWO_PI / (_POINTS_PER_OSCILLATION * fastest)
         k = np.arange(math.ceil(TWO_PI / step) + 2)
         return cls(eigenvalues, vectors, inverse, np.concatenate([amplitude, 1j * amplitude]),
-                   np.concatenate([static, np.zeros(m)]), step,
-                   np.exp(np.outer(step * k, eigenvalues)), np.exp(1j * step * k))
+                   operator.static, step, np.exp(np.outer(step * k, eigenvalues)),
+                   np.exp(1j * step * k))
 
     def modal(self, tau: float, z: NDArray[np.float64], p: float) -> NDArray[np.complex128]:
         """Modal coordinates q of the state `z` at `tau` under the constant load `p`."""
@@ -127,10 +153,10 @@ class LinearSystem:
         return ((self.vectors * np.exp(self.eigenvalues * duration)) @ self.inverse).real
 
 
-class PhaseSystems:
-    """The slip and stick phases of `chain` at the frequency ratio `rho` (independent of beta)."""
+class _ChainParts:
+    """Everything about a chain's phases that does not depend on rho."""
 
-    def __init__(self, chain: Chain, rho: float) -> None:
+    def __init__(self, chain: Chain) -> None:
         if chain.contact is None:
             raise ModelError("contact: expected a contact DOF for stick-slip phases, got None")
         n, j, d = chain.n, chain.contact, chain.driven
@@ -138,42 +164,101 @@ class PhaseSystems:
         if np.linalg.eigvalsh(stiffness).min() <= 1e-12 * np.abs(stiffness).max(initial=1.0):
             raise ModelError("stiffness: expected a positive definite matrix (every DOF held by "
                              "springs to the ground), got a singular one")
-        self.chain, self.rho, self.n, self.j, self.d, self.mu = chain, rho, n, j, d, chain.mu
+        self.chain = chain
         e_d, e_j = np.eye(n)[d], np.eye(n)[j]
-        self.slip = LinearSystem.build(mass, stiffness, damping, rho, e_d, e_j)
         free = chain.free_dofs_when_stuck()
-        self.free = free
-        self.free_state = np.concatenate([free, n + free])
         ff, fj = np.ix_(free, free), (free, j)
-        self.stick = LinearSystem.build(mass[ff], stiffness[ff], damping[ff], rho, e_d[free],
-                                        stiffness[fj])
-        # Holding force lam = hold_row . z_f + hold_xj x_j* + hold_sin sin(tau); G carries the
-        # inertia coupling M_jf M_ff^-1 (zero for a diagonal mass matrix).
-        coupling = mass[j, free] @ np.linalg.inv(mass[ff]) if free.size else np.zeros(0)
-        self.hold_row = -np.concatenate([stiffness[j, free] - coupling @ stiffness[ff],
-                                         rho * (damping[j, free] - coupling @ damping[ff])])
+        self.free, self.free_state = free, np.concatenate([free, n + free])
+        self.slip = _Operator.of(mass, stiffness, damping, e_d, e_j)
+        self.stick = _Operator.of(mass[ff], stiffness[ff], damping[ff], e_d[free],
+                                  stiffness[fj])
+        # Holding force lam = hold_row . z_f + hold_xj x_j* + hold_sin sin(tau), hold_row =
+        # -(stiffness part, rho x damping part); G = M_jf M_ff^-1 carries the inertia coupling
+        # (zero for a diagonal mass matrix).
+        inv_free = np.linalg.inv(mass[ff]) if free.size else np.zeros((0, 0))
+        coupling = mass[j, free] @ inv_free if free.size else np.zeros(0)
+        self.hold_stiffness = -(stiffness[j, free] - coupling @ stiffness[ff])
+        self.hold_damping = -(damping[j, free] - coupling @ damping[ff])
         self.hold_xj = -float(stiffness[j, j] - coupling @ stiffness[fj])
         self.hold_sin = float(e_d[j] - coupling @ e_d[free])
+        inv_mass = np.linalg.inv(mass)
+        self.slip_force = np.concatenate([np.zeros(n), inv_mass[:, d]])  # / rho^2
+        self.slip_friction = np.concatenate([np.zeros(n), -inv_mass[:, j]])  # / rho^2
+        self.stick_stiffness = np.zeros((2 * n, 2 * n))  # / rho^2 in the field
+        self.stick_damping = np.zeros((2 * n, 2 * n))  # / rho
+        self.stick_force = np.zeros(2 * n)  # / rho^2
+        if free.size:
+            self.stick_stiffness[n + free, :n] = -inv_free @ stiffness[free]
+            self.stick_damping[n + free, n:] = -inv_free @ damping[free]
+            self.stick_damping[:, n + j] = 0.0
+            self.stick_force[n + free] = inv_free @ e_d[free]
+
+
+_PARTS: dict[int, _ChainParts] = {}
+
+
+def _parts(chain: Chain) -> _ChainParts:
+    """The chain's `_ChainParts`, kept for the last few chains (a sweep reuses them)."""
+    parts = _PARTS.get(id(chain))
+    if parts is None or parts.chain is not chain:
+        if len(_PARTS) >= 8:
+            _PARTS.clear()
+        parts = _PARTS[id(chain)] = _ChainParts(chain)
+    return parts
+
+
+class PhaseSystems:
+    """The slip and stick phases of `chain` at the frequency ratio `rho` (independent of beta).
+
+    The holding-force amplitude of the fully-stuck orbit is available at once; the phase
+    decompositions (`slip`, `stick`) are computed when first used.
+    """
+
+    def __init__(self, chain: Chain, rho: float) -> None:
+        parts = _parts(chain)
+        self.parts, self.chain, self.rho = parts, chain, rho
+        self.n, self.j, self.d, self.mu = chain.n, chain.contact, chain.driven, chain.mu
+        self.free, self.free_state = parts.free, parts.free_state
+        n, j = self.n, self.j
+        self.hold_row = np.concatenate([parts.hold_stiffness, rho * parts.hold_damping])
+        self.hold_xj, self.hold_sin = parts.hold_xj, parts.hold_sin
         self.hold_grad = np.zeros(2 * n)
         self.hold_grad[self.free_state] = self.hold_row
         self.hold_grad[j] = self.hold_xj
-        self.hold_modal = self.hold_row @ self.stick.vectors
-        self.hold_harmonic = complex(self.hold_row @ self.stick.harmonic + self.hold_sin)
-        self.hold_static = float(self.hold_row @ self.stick.static + self.hold_xj)
-        # Vector fields: sliding z' = A z + b sin(tau) + beta s g; stuck z' = A* z + b* sin(tau).
-        inv_mass = np.linalg.inv(mass)
-        self.slip_matrix = _state_matrix(mass, stiffness, damping, rho)
-        self.slip_force = np.concatenate([np.zeros(n), inv_mass[:, d] / rho**2])
-        self.slip_friction = np.concatenate([np.zeros(n), -inv_mass[:, j] / rho**2])
-        self.stick_matrix = np.zeros((2 * n, 2 * n))
-        self.stick_force = np.zeros(2 * n)
-        if free.size:
-            inv_free = np.linalg.inv(mass[ff])
-            self.stick_matrix[free, n + free] = 1.0
-            self.stick_matrix[n + free, :n] = -inv_free @ stiffness[free] / rho**2
-            self.stick_matrix[n + free, n:] = -inv_free @ damping[free] / rho
-            self.stick_matrix[:, n + j] = 0.0
-            self.stick_force[n + free] = inv_free @ e_d[free] / rho**2
+        self.stuck_amplitude_vector = parts.stick.amplitude(rho)
+        m = self.free.size
+        self.hold_harmonic = complex(self.hold_row[:m] @ self.stuck_amplitude_vector
+                                     + 1j * (self.hold_row[m:] @ self.stuck_amplitude_vector)
+                                     + self.hold_sin)
+        self.hold_static = float(self.hold_row @ parts.stick.static + self.hold_xj)
+
+    @cached_property
+    def slip(self) -> LinearSystem:
+        """The sliding phase (all DOFs)."""
+        return LinearSystem.build(self.parts.slip, self.rho, self.parts.slip.amplitude(self.rho))
+
+    @cached_property
+    def stick(self) -> LinearSystem:
+        """The stuck phase (the DOFs other than j)."""
+        return LinearSystem.build(self.parts.stick, self.rho, self.stuck_amplitude_vector)
+
+    @cached_property
+    def hold_modal(self) -> NDArray[np.complex128]:
+        """hold_row V of the stuck phase: the holding force per modal coordinate."""
+        return self.hold_row @ self.stick.vectors
+
+    @cached_property
+    def _fields(self) -> tuple[NDArray[np.float64], ...]:
+        p, rho = self.parts, self.rho
+        return (p.slip.state_matrix(rho),
+                p.slip_force / rho**2, p.slip_friction / rho**2,
+                self._stick_matrix(), p.stick_force / rho**2)
+
+    def _stick_matrix(self) -> NDArray[np.float64]:
+        p, n, free = self.parts, self.n, self.free
+        out = p.stick_stiffness / self.rho**2 + p.stick_damping / self.rho
+        out[free, n + free] = 1.0
+        return out
 
     def hold(self, tau: float, z: NDArray[np.float64]) -> float:
         """The holding force lam on m_j in the state `z` (with x_j' taken as 0) at `tau`."""
@@ -183,15 +268,32 @@ class PhaseSystems:
         """|lam| amplitude of the fully-stuck orbit with m_j at its rest position."""
         return abs(self.hold_harmonic)
 
+    def stuck_harmonic(self) -> NDArray[np.complex128]:
+        """First harmonic (n,) of the fully-stuck orbit (0 on the contact DOF)."""
+        out = np.zeros(self.n, dtype=complex)
+        out[self.free] = self.stuck_amplitude_vector
+        return out
+
+    def stuck_states(self, tau: NDArray[np.float64], x_stuck: float) -> NDArray[np.float64]:
+        """z = (x, x') at the times `tau` on the fully-stuck orbit with m_j at `x_stuck`."""
+        amplitude = self.stuck_amplitude_vector
+        phasor = np.exp(1j * np.asarray(tau, dtype=float))[:, None]
+        out = np.zeros((phasor.shape[0], 2 * self.n))
+        out[:, self.free_state] = (phasor * np.concatenate([amplitude, 1j * amplitude])).imag \
+            + x_stuck * self.parts.stick.static
+        out[:, self.j] = x_stuck
+        return out
+
     def slip_field(self, tau: float, z: NDArray[np.float64], s: float, beta: float
                    ) -> NDArray[np.float64]:
         """dz/dtau while m_j slides with sgn(x_j') = s."""
-        return (self.slip_matrix @ z + math.sin(tau) * self.slip_force
-                + beta * s * self.slip_friction)
+        matrix, force, friction, _, _ = self._fields
+        return matrix @ z + math.sin(tau) * force + beta * s * friction
 
     def stick_field(self, tau: float, z: NDArray[np.float64]) -> NDArray[np.float64]:
         """dz/dtau while m_j sticks (x_j' = x_j'' = 0)."""
-        return self.stick_matrix @ z + math.sin(tau) * self.stick_force
+        _, _, _, matrix, force = self._fields
+        return matrix @ z + math.sin(tau) * force
 
     def stick_transition(self, duration: float) -> NDArray[np.float64]:
         """d z(tau_a + duration) / d z(tau_a) for the full state while m_j sticks."""
@@ -357,13 +459,12 @@ def _evaluate(terms: list[tuple[complex, complex]], c: complex, dt: float
     return value.real + ph.imag, slope.real + ph.real, curvature.real - ph.imag
 
 
-def _grid(system: LinearSystem, start: float, end: float) -> tuple[NDArray[np.float64], int]:
-    """Grid times start + k step (k = 1..) strictly before `end`, then `end`; and their count."""
+def _grid_count(system: LinearSystem, start: float, end: float) -> int:
+    """How many grid times start + k step (k = 1..) lie strictly before `end`."""
     count = min(int((end - start) / system.step), system.table.shape[0] - 1)
     while count > 0 and start + count * system.step >= end:
         count -= 1
-    times = start + system.step * np.arange(1, count + 1)
-    return np.append(times, end), count
+    return count
 
 
 def _first_root(system: LinearSystem, r: NDArray[np.complex128], c: complex, start: float,
@@ -371,18 +472,26 @@ def _first_root(system: LinearSystem, r: NDArray[np.complex128], c: complex, sta
     """The first tau in (start, end] where one of g_b = sigma_b F + kappa_b (>= 0 at `start`)
     reaches 0, and which b; F(tau) = Re sum r e^{L (tau - start)} + Im(c e^{i (tau - start)}).
 
-    A sign change between two grid points is bracketed there; a dip below 0 between two grid
-    points (a grazing event the grid does not see) is found at the local minimum of g_b, where
-    its derivative changes sign. Only a dip inside the first grid step can be missed.
+    F and F' are sampled at start + k step (k = 1..count) and at `end`. A sign change between
+    two samples is bracketed there; a dip below 0 between two samples (a grazing event the
+    grid does not see) is found at the local minimum of g_b, where its slope changes sign; only
+    a dip inside the first grid step can be missed.
     """
     terms = _terms(system.eigenvalues, r)
-    times, count = _grid(system, start, end)
-    rows = system.table[1:count + 1]
+    count = _grid_count(system, start, end)
+    sampled = system.table[1:count + 1] @ np.stack([r, system.eigenvalues * r], axis=1)
     phasors = c * system.phasors[1:count + 1]
     f, df = np.empty(count + 1), np.empty(count + 1)
-    f[:count] = (rows @ r).real + phasors.imag
-    df[:count] = (rows @ (system.eigenvalues * r)).real + phasors.real
+    f[:count] = sampled[:, 0].real + phasors.imag
+    df[:count] = sampled[:, 1].real + phasors.real
     f[count], df[count], _ = _evaluate(terms, c, end - start)
+    # how far F can sag between two grid points below the lower of them: step^2 / 8 max|F''|
+    sag = system.step**2 / 8 * (float(np.abs(r * system.eigenvalues**2).sum()) + abs(c))
+    step = system.step
+
+    def time(i: int) -> float:
+        return start + (i + 1) * step if i < count else end
+
     found: tuple[float, int] | None = None
     for index, (sigma, kappa) in enumerate(branches):
 
@@ -394,35 +503,38 @@ def _first_root(system: LinearSystem, r: NDArray[np.complex128], c: complex, sta
             _, slope, curvature = _evaluate(terms, c, tau - start)
             return sigma * slope, sigma * curvature
 
-        root = _branch_root(g, dg, start, times, sigma * f + kappa, sigma * df)
+        root = _branch_root(g, dg, start, time, sigma * f + kappa, sigma * df, sag)
         if root is not None and (found is None or root < found[0]):
             found = (root, index)
     return found
 
 
-def _branch_root(g: Scalar, dg: Scalar, start: float, times: NDArray[np.float64],
-                 values: NDArray[np.float64], slopes: NDArray[np.float64]) -> float | None:
-    """`_first_root` for one function g, given its values and slopes at `times`."""
+def _branch_root(g: Scalar, dg: Scalar, start: float, time: Callable[[int], float],
+                 values: NDArray[np.float64], slopes: NDArray[np.float64],
+                 sag: float) -> float | None:
+    """`_first_root` for one function g, given its values and slopes at the sample times
+    `time(i)` and a bound `sag` on how far it can fall between two samples below the lower."""
     hits = np.flatnonzero(values <= 0.0)
     k = int(hits[0]) if hits.size else values.size
     pairs = max(k - 1, 0)  # grid intervals wholly before the first sign change
-    for m in np.flatnonzero((slopes[:pairs] < 0.0) & (slopes[1:pairs + 1] > 0.0)):
-        bottom = _refine(dg, times[m], times[m + 1], slopes[m], slopes[m + 1])
+    dips = ((slopes[:pairs] < 0.0) & (slopes[1:pairs + 1] > 0.0)
+            & (np.minimum(values[:pairs], values[1:pairs + 1]) <= sag))
+    for m in np.flatnonzero(dips):
+        bottom = _refine(dg, time(m), time(m + 1), slopes[m], slopes[m + 1])
         low = g(bottom)[0]
         if low <= 0.0:
-            return _refine(g, times[m], bottom, values[m], low)
+            return _refine(g, time(m), bottom, values[m], low)
     if k == values.size:
         return None
     if k > 0:
-        return _refine(g, times[k - 1], times[k], values[k - 1], values[k])
-    left, f_left = start, g(start)[0]
-    width = times[0] - start
-    for _ in range(40):  # the phase starts at g = 0: find a point where g > 0 first
-        if f_left > 0.0:
-            return _refine(g, left, times[0], f_left, values[0])
-        width *= 0.5
-        left = start + width
+        return _refine(g, time(k - 1), time(k), values[k - 1], values[k])
+    right, f_right = time(0), values[0]
+    for _ in range(40):  # g has a root at (or next to) the start: find where g > 0 after it
+        left = start + 0.5 * (right - start)
         f_left = g(left)[0]
+        if f_left > 0.0:
+            return _refine(g, left, right, f_left, f_right)
+        right, f_right = left, f_left
     return start
 
 

@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sim.model import Chain, ModelError
-from sim.piecewise import TWO_PI, PhaseSystems
+from sim.piecewise import TWO_PI, EventLimitError, PhaseSystems
 from sim.shooting import Outcome, Shooting
 
 __all__ = ["SteadyState", "steady_state"]
@@ -143,25 +143,15 @@ def _describing_guess(chain: Chain, rho: float, beta: float) -> tuple[float, NDA
 def _stuck(systems: PhaseSystems, beta: float, x_stuck: float, samples: int,
            iterations: int) -> SteadyState:
     """The fully-stuck orbit with m_j at `x_stuck`."""
-    n, j, stick = systems.n, systems.j, systems.stick
-    m = stick.eigenvalues.size // 2
-    amplitude = np.zeros(n, dtype=complex)
-    amplitude[systems.free] = stick.harmonic[:m]
-
-    def states(tau: NDArray[np.float64]) -> NDArray[np.float64]:
-        out = np.zeros((tau.size, 2 * n))
-        out[:, systems.free_state] = (np.exp(1j * tau)[:, None] * stick.harmonic).imag \
-            + x_stuck * stick.static
-        out[:, j] = x_stuck
-        return out
-
+    n = systems.n
     tau = _tau_grid(samples)
     x = v = None
     if tau is not None:
-        z = states(tau)
+        z = systems.stuck_states(tau, x_stuck)
         x, v = z[:, :n], z[:, n:]
-    return SteadyState(systems.rho, beta, amplitude, "stuck", 0, 1, 1.0, 0.0, True, iterations,
-                       "linear", tau, x, v, 0.0, states(np.zeros(1))[0])
+    return SteadyState(systems.rho, beta, systems.stuck_harmonic(), "stuck", 0, 1, 1.0, 0.0, True,
+                       iterations, "linear", tau, x, v, 0.0,
+                       systems.stuck_states(np.zeros(1), x_stuck)[0])
 
 
 def _admissible(systems: PhaseSystems, beta: float, x_stuck: float) -> bool:
@@ -218,13 +208,19 @@ def steady_state(chain: Chain, rho: float, beta: float, *, guess: SteadyState | 
         start = _describing_guess(chain, rho, beta)
     else:
         start = 0.0, np.zeros(2 * systems.n)
-    if unique:
-        outcome = shooting.solve(*start)
-    else:
-        outcome = shooting.solve(*start) if guess is not None and guess.regime != "stuck" \
-            else None
-        if outcome is None or not outcome.converged:
-            outcome = shooting.march(*start)
+    try:
+        if unique:
+            outcome = shooting.solve(*start)
+        else:
+            outcome = shooting.solve(*start) if guess is not None and guess.regime != "stuck" \
+                else None
+            if outcome is None or not outcome.converged:
+                outcome = shooting.march(*start)
+    except EventLimitError:  # chattering: reported, not raised, so that a sweep goes on
+        nan = np.full(systems.n, np.nan + 1j * np.nan)
+        return SteadyState(rho, beta, nan, "stick-slip", 0, 0, math.nan, math.inf, False,
+                           shooting.evaluations, "failed", section=start[0],
+                           state=start[1].copy())
     if outcome.method == "stuck":
         return _stuck(systems, beta, float(outcome.z[j]), samples, shooting.evaluations)
     if outcome.converged and TWO_PI - outcome.period.stuck_time() <= _MIN_STICK:

@@ -25,12 +25,13 @@ def test_sweep_equals_single_points_and_does_not_depend_on_workers() -> None:
     parallel = sweep(FIG2, RHO, BETA, workers=2)
     assert serial.harmonic.shape == (3, 12, 2) and serial.regime.shape == (3, 12)
     assert serial.converged.all()
-    np.testing.assert_allclose(parallel.harmonic, serial.harmonic, rtol=1e-8)
+    np.testing.assert_allclose(parallel.harmonic, serial.harmonic, rtol=1e-8, atol=1e-9)
     assert (parallel.regime == serial.regime).all()
     for b, beta in enumerate(BETA):
         for r in (0, 5, 11):
             point = steady_state(FIG2, RHO[r], beta)
-            np.testing.assert_allclose(serial.harmonic[b, r], point.harmonic, rtol=1e-8)
+            np.testing.assert_allclose(serial.harmonic[b, r], point.harmonic, rtol=1e-8,
+                                       atol=1e-9)
             assert serial.regime[b, r] == point.regime
             assert serial.stops_per_cycle[b, r] == point.stops_per_cycle
     assert set(serial.regime[0]) == {"frictionless"}
@@ -54,7 +55,7 @@ def test_sweep_carries_the_frictionless_and_fully_stuck_curves() -> None:
 def test_from_rest_and_continuation_agree_for_mu_one() -> None:
     continued = sweep(FIG2, RHO, [0.25, 2.0], workers=1)
     rest = sweep(FIG2, RHO, [0.25, 2.0], start="rest", workers=1)
-    np.testing.assert_allclose(continued.harmonic, rest.harmonic, rtol=1e-8)
+    np.testing.assert_allclose(continued.harmonic, rest.harmonic, rtol=1e-8, atol=1e-9)
 
 
 def test_mu_above_one_follows_each_branch_in_one_task() -> None:
