@@ -65,16 +65,19 @@ def test_run_frf_equals_a_direct_scipy_computation(recorded: Path, spec: SimpleN
 @pytest.mark.parametrize("name", ["safe", "bolt"])
 def test_h1_matches_the_plant_where_coherent(recorded: Path, spec: SimpleNamespace,
                                              name: str) -> None:
-    """Against the continuous plant, away from the resonance: there the chirp's Welch bias flattens
-    the peak while the coherence stays near 0.94 (docs/analysis.md), so gamma2 > 0.95 here."""
+    """Against the continuous plant where gamma2 > 0.9, not within 0.5 Hz of the resonance: there
+    the chirp's Welch bias flattens the peak by up to 1.8 dB here with gamma2 still ~0.95 (see
+    docs/analysis.md; tests/analysis/test_frf.py pins it)."""
     path = recorded / f"runs/{name}/L2-5N/rep01.h5"
     est = read_record(path, RunSettings()).estimate
     assert est is not None
-    good = est.coherence > 0.95
-    assert np.count_nonzero(good) > 0.6 * good.size
+    scenario = getattr(spec, name)
+    fn_hz = np.sqrt(scenario.stiffness_n_per_m / scenario.mass_kg) / (2 * np.pi)
+    good = (est.coherence > 0.9) & (np.abs(est.f_hz - fn_hz) > 0.5)
+    assert np.count_nonzero(good) > 0.75 * good.size
     # the row's displacement is the end of the cycle over which its force was held: half a cycle
     # ahead of the force's midpoint
-    exact = analytic_frf(getattr(spec, name), est.f_hz) * np.exp(1j * np.pi * est.f_hz
+    exact = analytic_frf(scenario, est.f_hz) * np.exp(1j * np.pi * est.f_hz
                                                                   * spec.cycle_s)
     ratio = est.h[good] / exact[good]
     assert np.max(np.abs(20 * np.log10(np.abs(ratio)))) < 1.0
