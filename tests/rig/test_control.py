@@ -331,14 +331,15 @@ def _run(level_n: float, chirp: ChirpConfig, feedforward: DriveProfile | None = 
             "measured_amp_n": tracked_amplitude(ph, measured, centered=True)}
 
 
-def _campaign(level_n: float, chirp: ChirpConfig, runs: int,
-              control: ControlConfig | None = None) -> list[dict]:  # type: ignore[type-arg]
+def _campaign(level_n: float, chirp: ChirpConfig, runs: int, control: ControlConfig | None = None,
+              band_hz: tuple[float, float] = (1.0, 10.0)) -> list[dict]:  # type: ignore[type-arg]
     """`runs` repetitions of one level, each learning from the one before (measured force)."""
     profile, out = None, []
     for rep in range(runs):
         r = _run(level_n, chirp, profile, seed=rep, control=control)
-        q = control_quality(r["freq_hz"], r["true_amp_n"], r["target_n"])
-        qb = control_quality(r["freq_hz"], r["true_amp_n"], r["target_n"], resolution_hz=0.05)
+        q = control_quality(r["freq_hz"], r["true_amp_n"], r["target_n"], band_hz)
+        qb = control_quality(r["freq_hz"], r["true_amp_n"], r["target_n"], band_hz,
+                             resolution_hz=0.05)
         out.append({"quality": q, "binned": qb})
         profile = DriveProfile.learn(r["freq_hz"], r["drive_amp_v"], r["target_n"], profile,
                                      force_amplitude_n=r["measured_amp_n"])
@@ -358,6 +359,18 @@ def test_lab_plant_force_drops_out_at_its_resonance() -> None:
     assert 20 * math.log10(force_per_volt(2.62) / force_per_volt(1.5)) < -3.0
 
 
+def test_closed_loop_holds_1_n_through_the_resonance() -> None:
+    """The fast version of the next test: 1-4 Hz at the default rate (0.05 Hz/s), 1 N: the force
+    drop-out at 2.6 Hz with the structure stuck; first run and third run (learned)."""
+    chirp = ChirpConfig(f_start_hz=1.0, f_stop_hz=4.0, duration_s=60.0, fade_in_s=2.0)
+    runs = _campaign(1.0, chirp, 3, band_hz=(1.2, 4.0))
+    first, third = runs[0]["quality"], runs[2]["quality"]
+    assert first.max_abs_db <= 0.5 and first.rms_db <= 0.1
+    assert 2.6 <= first.worst_freq_hz <= 3.0                    # where the force drops out
+    assert third.max_abs_db <= 0.25 and third.max_abs_db < 0.7 * first.max_abs_db
+
+
+@pytest.mark.slow
 def test_closed_loop_meets_the_targets_at_the_hardest_level() -> None:
     """1 N: the structure stays stuck (3 % damping: the sharpest drop-out) and the actuator's
     0.2 N friction is a fifth of the level. The first run is within 0.5 dB over 1-10 Hz with RMS
