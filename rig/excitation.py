@@ -5,7 +5,7 @@ the force controller of `rig.control`. SI units (s, Hz, rad, N, V).
 integrated from the instantaneous frequency (trapezoidal rule, exact for a linear sweep:
 `phi(t) = 2 pi (f0 t + r t^2 / 2)`), so a change of amplitude never moves the phase. The target
 force fades in over `fade_in_s` from the start (a raised cosine: the ramp of the first fraction of
-a hertz, 0-0.25 Hz with the defaults) and, after the sweep, fades out over `fade_out_s` while the
+a hertz, 0-0.5 Hz with the defaults) and, after the sweep, fades out over `fade_out_s` while the
 frequency goes on rising at the same rate, so the band `f_start..f_stop` is swept at full level up
 to its top and the fade's energy falls above it (0.1 Hz above with the defaults).
 
@@ -21,9 +21,11 @@ A window of whole periods rejects a constant offset (load-cell zero, static prel
 harmonic (stick-slip) exactly for a periodic signal, and its bandwidth (first null at f / n)
 follows the frequency down. Below `1 / max_window_s` a whole period no longer fits the window: the
 window stays at `max_window_s` (the bandwidth floor), the estimate is flagged not `valid` and the
-controller holds its correction. Step response: a linear ramp over one window, exact after it; lag
-half a window. `tracked_amplitude` is the same estimate on recorded arrays (causal, or centered:
-zero lag, for analysis and learning).
+controller holds its correction, so the drive is the profile's or `initial_drive_v_per_n`'s (the
+default fade-in, 10 s, is still rising when the estimate becomes valid, after 6.3 s at 0.32 Hz, so a
+poor initial guess is corrected below full level). Step response: a ramp over one window, exact
+after it; lag half a window. `tracked_amplitude` is the same estimate on recorded arrays (causal,
+or centered: zero lag, for analysis and learning).
 """
 
 from __future__ import annotations
@@ -76,7 +78,7 @@ class ChirpConfig(StrictModel):
     f_start_hz: Hz = 0.0
     f_stop_hz: Hz = 10.0
     duration_s: Annotated[float, Field(gt=0, allow_inf_nan=False)] = 200.0
-    fade_in_s: Seconds = 5.0
+    fade_in_s: Seconds = 10.0
     fade_out_s: Seconds = 2.0
 
     @model_validator(mode="after")

@@ -287,7 +287,7 @@ def test_excitation_uses_the_feedforward_profile_from_the_first_cycle() -> None:
         return float(np.interp(f, grid, gain))
 
     profile = DriveProfile(0.0, 0.01, tuple((1 / gain).tolist()))
-    chirp = ChirpConfig(duration_s=60.0)
+    chirp = ChirpConfig(duration_s=60.0, fade_in_s=2.0)
     ex = Excitation(chirp, ControlConfig(), 4.0, CYCLE_S, feedforward=profile)
     rec = _drive(ex, lambda u: gain_at(ex.chirp_freq_hz) * u)
     band = (rec["freq_hz"] >= 1.0) & (rec["time_s"] <= chirp.duration_s)
