@@ -21,10 +21,13 @@ Which orbit is returned (solutions can coexist only for mu > 1):
   without one, from the describing-function (equivalent viscous) estimate. "From rest" and
   "continued" then give the same orbit.
 - mu > 1: `guess=None` returns the orbit reached from rest (z = 0 at tau = 0): the period map is
-  marched exactly from rest until the stick/slip pattern repeats, then polished; a start that
-  stays stuck is certified once the holding force cannot reach mu beta any more. With a `guess`
-  the solution is continued from it (its stick position or its orbit), and if that branch ends
-  there, the march starts from the guess's state: what a slow frequency sweep shows.
+  marched exactly from rest until the stick/slip pattern repeats twice, then polished by Newton
+  (or Anderson) from there; a start that stays stuck is certified once the holding force cannot
+  reach mu beta any more. The polish assumes the transient stays in the basin it is in when
+  its pattern settles; a lightly damped transient that changes regime later (a beat that lets
+  the contact stick again after many periods) is not followed. With a `guess` the solution is
+  continued from it (its stick position or its orbit), and if that branch ends there, the march
+  starts from the guess's state: what a slow frequency sweep shows.
 
 `residual` is max|G(z) - z| / max|z| with z = (x, x') at the section tau_s and G the section map
 (the half-period map -z(tau_s + pi) for mu = 1, the period map otherwise); 0 for a linear

@@ -64,13 +64,14 @@ def _grid(values: ArrayLike, name: str, lowest: float, strict: bool) -> NDArray[
 
 def _solve_piece(chain: Chain, rho: NDArray[np.float64], beta: float, start: str
                  ) -> list[SteadyState]:
-    """One task: the points of one beta over a piece of the rho grid."""
+    """One task: the points of one beta over a piece of the rho grid (continuing from the last
+    converged point)."""
     out: list[SteadyState] = []
     guess = None
     for r in rho:
         state = steady_state(chain, float(r), beta, guess=guess)
         out.append(state)
-        if start == "continuation":
+        if start == "continuation" and state.converged:
             guess = state
     return out
 
