@@ -1,0 +1,65 @@
+"""Campaign files: valid ones load with defaults filled in; bad ones name file, line, key, value."""
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from rig.config import load_campaign
+from sim.configfile import ConfigError
+
+GOOD = """\
+name: t
+rig: {backend: sim, plant: plant.yaml, seed: 3}
+scenarios:
+  - name: safe
+  - name: bolt
+    damaged: true
+reference: safe
+levels_n: [1, 7]
+repetitions: 2
+limits: {max_force_n: 50, max_displacement_m: 0.05, max_drive_v: 10, max_drive_slew_v_per_s: 1000}
+"""
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    (tmp_path / "plant.yaml").write_text("# a plant\n")
+    path = tmp_path / "campaign.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_good_campaign_resolves_paths_and_defaults(tmp_path: Path) -> None:
+    campaign = load_campaign(_write(tmp_path, GOOD))
+    resolved = yaml.safe_load(campaign.resolved_yaml())
+    assert resolved["rig"]["plant"] == str((tmp_path / "plant.yaml").resolve())
+    assert resolved["chirp"]["f_stop_hz"] == 10.0 and resolved["analysis"]["band_hz"] == [1.0, 7.0]
+    assert campaign.output == Path("out") / "t"
+
+
+def test_the_repository_demo_campaign_loads() -> None:
+    campaign = load_campaign(Path(__file__).parents[2] / "configs" / "demo.yaml")
+    assert [s.name for s in campaign.spec.scenarios] == ["safe", "bolt-removed"]
+
+
+@pytest.mark.parametrize("old, new, match", [
+    ("levels_n: [1, 7]", "levels_n: [1, -7]", r"campaign.yaml:8: levels_n\[1\]: .*greater than 0"),
+    ("reference: safe", "reference: intact", r":7: reference: expected one of the scenarios"),
+    ("repetitions: 2", "repetitions: 2\ncolour: red", r":10: colour: unknown key \(got 'red'\)"),
+    ("  - name: bolt\n", "  - name: safe\n", r":5: scenarios\[1\]\.name: duplicate scenario"),
+    ("plant: plant.yaml", "plant: nowhere.yaml", r"rig\.plant: no such file"),
+    ("backend: sim, plant: plant.yaml,", "backend: ethercat,", r":2: rig\.bus: the ethercat"),
+    ("max_force_n: 50", "max_force_n: -5", r":10: limits\.max_force_n: .*greater than 0"),
+])
+def test_bad_campaigns_are_refused_with_file_line_and_key(tmp_path: Path, old: str, new: str,
+                                                         match: str) -> None:
+    assert old in GOOD
+    with pytest.raises(ConfigError, match=match):
+        load_campaign(_write(tmp_path, GOOD.replace(old, new)))
+
+
+def test_every_problem_of_a_file_is_reported_at_once(tmp_path: Path) -> None:
+    text = GOOD.replace("repetitions: 2", "repetitions: 0").replace("[1, 7]", "[1, x]")
+    with pytest.raises(ConfigError) as info:
+        load_campaign(_write(tmp_path, text))
+    assert len(info.value.problems) == 2
