@@ -114,6 +114,7 @@ class LinearSystem:
     static: NDArray[np.float64]  # (m,) response to the unit load p = 1: (-K^-1 u, 0)
     step: float  # event grid step in tau
     table: NDArray[np.complex128]  # (k, m) exp(eigenvalues * step * k), k = 0, 1, ...
+    slopes: NDArray[np.complex128]  # (k, m) table * eigenvalues (for derivatives)
     phasors: NDArray[np.complex128]  # (k,) exp(i step k)
 
     @classmethod
@@ -131,9 +132,9 @@ class LinearSystem:
         fastest = max(1.0, float(np.abs(eigenvalues).max(initial=0.0)))
         step = TWO_PI / (_POINTS_PER_OSCILLATION * fastest)
         k = np.arange(math.ceil(TWO_PI / step) + 2)
+        table = np.exp(np.outer(step * k, eigenvalues))
         return cls(eigenvalues, vectors, inverse, np.concatenate([amplitude, 1j * amplitude]),
-                   operator.static, step, np.exp(np.outer(step * k, eigenvalues)),
-                   np.exp(1j * step * k))
+                   operator.static, step, table, table * eigenvalues, np.exp(1j * step * k))
 
     def modal(self, tau: float, z: NDArray[np.float64], p: float) -> NDArray[np.complex128]:
         """Modal coordinates q of the state `z` at `tau` under the constant load `p`."""
@@ -479,11 +480,10 @@ def _first_root(system: LinearSystem, r: NDArray[np.complex128], c: complex, sta
     """
     terms = _terms(system.eigenvalues, r)
     count = _grid_count(system, start, end)
-    sampled = system.table[1:count + 1] @ np.stack([r, system.eigenvalues * r], axis=1)
     phasors = c * system.phasors[1:count + 1]
     f, df = np.empty(count + 1), np.empty(count + 1)
-    f[:count] = sampled[:, 0].real + phasors.imag
-    df[:count] = sampled[:, 1].real + phasors.real
+    f[:count] = (system.table[1:count + 1] @ r).real + phasors.imag
+    df[:count] = (system.slopes[1:count + 1] @ r).real + phasors.real
     f[count], df[count], _ = _evaluate(terms, c, end - start)
     # how far F can sag between two grid points below the lower of them: step^2 / 8 max|F''|
     sag = system.step**2 / 8 * (float(np.abs(r * system.eigenvalues**2).sum()) + abs(c))
@@ -562,7 +562,9 @@ def _breakaway(systems: PhaseSystems, beta: float, start: float, end: float,
 def _saltation(f_before: NDArray[np.float64], f_after: NDArray[np.float64],
                grad: NDArray[np.float64], rate: float) -> NDArray[np.float64]:
     """I + (f+ - f-) grad^T / rate, rate = grad . f- + dg/dtau."""
-    return np.eye(f_before.size) + np.outer(f_after - f_before, grad) / rate
+    out = np.outer(f_after - f_before, grad / rate)
+    out.flat[::f_before.size + 1] += 1.0
+    return out
 
 
 def propagate(systems: PhaseSystems, beta: float, start: float, z0: NDArray[np.float64],
