@@ -18,6 +18,7 @@ from rig.excitation import (
     ExcitationError,
     TrackingFilter,
     control_quality,
+    learn_profile,
     tracked_amplitude,
 )
 from sim.configfile import ConfigError, parse_model
@@ -343,3 +344,27 @@ def test_online_quality_agrees_with_control_quality_on_the_recorded_rows() -> No
     assert q.max_abs_db > 0.1
     assert q_max == pytest.approx(q.max_abs_db, rel=1e-3)
     assert q_rms == pytest.approx(q.rms_db, rel=1e-2)
+
+
+def test_learn_profile_from_recorded_rows_recovers_the_inverse_gain() -> None:
+    """Rows as the loop records them (row k: the state that produced drive k and the force of
+    cycle k), then a ramp whose stimulus columns stand still: the learned profile is the plant's
+    inverse gain, drop-out included, wherever the drive changes slowly within a window."""
+    def gain(f: float) -> float:
+        return 20.0 / (1 + 0.6 * math.exp(-(((f - 3.0) / 0.1) ** 2)))    # N/V
+
+    ex = Excitation(ChirpConfig(duration_s=60.0, fade_in_s=2.0), ControlConfig(), 3.0, CYCLE_S)
+    rows, force = [], 0.0
+    while True:
+        drive = ex.step(force)
+        if ex.done:
+            break
+        force = gain(ex.chirp_freq_hz) * drive
+        rows.append((ex.chirp_freq_hz, ex.chirp_phase_rad, force, ex.drive_amplitude_v,
+                     ex.target_force_n))
+    rows += [(*rows[-1][:2], 0.0, *rows[-1][3:])] * 200          # the ramp to zero
+    f, ph, q, u, t = np.array(rows).T
+    profile = learn_profile(f, ph, q, u, t)
+    grid = np.arange(1.0, 9.9, 0.01)       # (below: the correction's first jump, at 0.6 Hz)
+    learned = np.array([profile.v_per_n(x) for x in grid])
+    np.testing.assert_allclose(learned, [1 / gain(x) for x in grid], rtol=0.01)
