@@ -14,7 +14,7 @@ from typing import Annotated
 
 import typer
 
-from rig import cli_analyze, cli_bus, cli_simulate
+from rig import cli_analyze, cli_bus, cli_simulate, cli_view
 
 __all__ = ["app", "main"]
 
@@ -28,6 +28,7 @@ app = typer.Typer(
 )
 app.add_typer(cli_simulate.app, name="simulate")
 app.add_typer(cli_bus.app, name="bus")
+app.command("view")(cli_view.view)
 cli_analyze.register(app)
 
 
