@@ -5,15 +5,16 @@
 
 Prints JSON:
 - `step_cost`: microseconds per `Excitation.step` (median of 20 blocks of 10 000 calls on a
-  pure-gain plant) against a baseline measured in the same run (a bare sine generator stepped
-  through a method call: phase, frequency, one `math.sin`), their ratio, and the 5 us budget.
+  pure-gain plant, 1-10 Hz, the estimate valid) against a baseline measured in the same run (a
+  bare sine generator stepped through a method call: phase, frequency, one `math.sin`), their
+  ratio, and the 5 us budget.
 - `closed_loop` (when the plant file exists): for each scenario and level, `repetitions` runs of the
-  default chirp, each learning its drive profile from the one before (as a campaign does). Per
-  run the control quality over 1-10 Hz from the zero-lag amplitude of the *measured* force
-  (`tracked_amplitude(..., centered=True)`: what a campaign can compute) and of the plant's *true*
-  force, per sample and per 0.05 Hz bin, and the online figure the loop records. `targets` checks
-  the issue's: first run max <= 0.5 dB and RMS <= 0.1 dB; from the third run on max <= 0.25 dB
-  (true force, per sample).
+  default chirp, each learning its drive profile from the one before (`learn_profile` on the
+  recorded channels, as a campaign does). Per run the control quality over 1-10 Hz from the
+  zero-lag amplitude of the *measured* force (`tracked_amplitude(..., centered=True)`: what a
+  campaign can compute) and of the plant's *true* force, per sample and per 0.05 Hz bin, and the
+  online figure the loop records. `targets` checks the issue's: first run max <= 0.5 dB and RMS
+  <= 0.1 dB; from the third run on max <= 0.25 dB (true force, per sample).
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from rig.control import ControlConfig, DriveProfile, control_quality
-from rig.excitation import ChirpConfig, Excitation, tracked_amplitude
+from rig.excitation import ChirpConfig, Excitation, learn_profile, tracked_amplitude
 
 ROOT = Path(__file__).resolve().parent.parent
 LEVELS_N = (1.0, 3.0, 5.0, 7.0, 9.0, 11.0, 13.0)
@@ -62,7 +63,8 @@ def _us_per_call(step, blocks: int = 20) -> float:  # type: ignore[no-untyped-de
 
 
 def step_cost() -> dict[str, float]:
-    ex = Excitation(ChirpConfig(), ControlConfig(), 5.0, 1e-3)
+    # 1-10 Hz over 400 s: the estimate is valid and its window moves every call, as in a run
+    ex = Excitation(ChirpConfig(f_start_hz=1.0, duration_s=400.0), ControlConfig(), 5.0, 1e-3)
     for _ in range(5000):                       # past the first valid window
         ex.step(30.0 * ex.drive_v)
     ours = _us_per_call(ex.step)
@@ -117,8 +119,7 @@ def _chain(args: tuple[str, str, float, int, float]) -> list[dict]:  # type: ign
             "true_per_0.05hz": _quality(f, true, target, 0.05),
             "online": {"max_abs_db": round(online_max, 4), "rms_db": round(online_rms, 4)},
             "drive_amplitude_v_max": round(float(rec["drive_amp_v"].max()), 3)})
-        profile = DriveProfile.learn(f, rec["drive_amp_v"], target, profile,
-                                     force_amplitude_n=measured)
+        profile = learn_profile(f, ph, rec["force_n"], rec["drive_amp_v"], target, profile)
     return out
 
 
