@@ -1,0 +1,105 @@
+"""`rig analyze`: outputs and exit codes (0 complete, 2 bad input, 3 partial) on a small campaign
+recorded through the real loop (rig.fake_campaign)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from rig.cli import app
+from rig.cli_analyze import EXIT_PARTIAL
+from rig.cli_common import EXIT_INPUT
+from rig.fake_campaign import FakeScenario, record_campaign
+
+RUNNER = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def campaign(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """safe and a 10 % softer 'cracked', one level, 3 repetitions, 20 s chirps at 500 Hz."""
+    root = tmp_path_factory.mktemp("cli") / "camp"
+    record_campaign(root, [FakeScenario("safe", damaged=False),
+                           FakeScenario("cracked", stiffness_n_per_m=3.6e3, damaged=True)],
+                    [4.0], 3, friction_force_n=1.0)
+    return root
+
+
+@pytest.fixture
+def copy(campaign: Path, tmp_path: Path) -> Path:
+    return Path(shutil.copytree(campaign, tmp_path / "camp"))
+
+
+def run(*args: str) -> object:
+    return RUNNER.invoke(app, ["analyze", *args, "--workers", "1"])
+
+
+def test_a_complete_campaign(copy: Path, tmp_path: Path) -> None:
+    result = run(str(copy), "--json", str(tmp_path / "s.json"), "--uff", str(tmp_path / "f.uff"))
+    assert result.exit_code == 0, result.output
+    assert "cracked" in result.stdout and "DETECTED" in result.stdout
+    assert "result: complete" in result.stdout
+    assert (copy / "analysis/report.html").stat().st_size > 10_000
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert [(d["scenario"], d["level_n"], d["beta"], d["detected"])
+            for d in summary["detections"]] == [("cracked", 4.0, 0.25, True)]
+    assert (tmp_path / "f.uff").read_text().count("    58") == 4
+    assert f"wrote {copy / 'analysis/report.html'}" in result.stderr
+
+
+def test_options_reach_the_analysis(copy: Path, tmp_path: Path) -> None:
+    result = run(str(copy), "--band", "2", "6", "--friction-force", "8", "--reference", "safe",
+                 "--confidence", "0.95", "--spread", "db", "--sigma", "band", "--out",
+                 str(tmp_path / "out"), "--json", str(tmp_path / "s.json"))
+    assert result.exit_code == 0, result.output
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["settings"]["band_hz"] == [2.0, 6.0]
+    assert summary["settings"]["spread"] == "db" and summary["settings"]["sigma"] == "band"
+    assert summary["detections"][0]["beta"] == 2.0
+    assert summary["detections"][0]["threshold"] == pytest.approx(1.96, abs=1e-3)
+    assert (tmp_path / "out/report.html").exists()
+
+
+def test_a_corrupt_file_gives_a_partial_result(copy: Path, tmp_path: Path) -> None:
+    bad = copy / "runs/cracked/L1-4N/rep02.h5"
+    bad.write_bytes(b"garbage")
+    result = run(str(copy), "--json", str(tmp_path / "s.json"))
+    assert result.exit_code == EXIT_PARTIAL, result.output
+    assert "problem: runs/cracked/L1-4N/rep02.h5 (run runs/cracked/L1-4N/rep02.h5): left out: " \
+           "unreadable run file" in result.stderr
+    assert "PARTIAL" in result.stdout and "DETECTED" in result.stdout
+    assert json.loads((tmp_path / "s.json").read_text())["partial"] is True
+
+
+def test_a_missing_reference_gives_a_partial_result(copy: Path) -> None:
+    result = run(str(copy), "--reference", "intact")
+    assert result.exit_code == EXIT_PARTIAL, result.output
+    assert "reference scenario 'intact' not found" in result.stderr
+    assert (copy / "analysis/report.html").exists()
+
+
+@pytest.mark.parametrize(("args", "match"), [
+    (["{missing}"], "data_dir: expected a folder of run files"),
+    (["{empty}"], r"data_dir: expected run files (*.h5) below"),
+    (["{copy}", "--spread", "phase"], "expected one of magnitude, db, complex, got 'phase'"),
+    (["{copy}", "--band", "7", "1"], "band_hz: expected (low, high) with 0 <= low < high Hz"),
+    (["{copy}", "--min-coherence", "2"], "min_coherence: expected 0 <= min_coherence <= 1"),
+    (["{copy}", "--uff", "{existing}"], "expected a new file, got existing"),
+    (["{only_bad}"], "no usable run"),
+])
+def test_bad_input_exits_2_with_a_message(copy: Path, tmp_path: Path, args: list[str],
+                                          match: str) -> None:
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "existing.uff").write_text("")
+    only_bad = tmp_path / "only_bad"
+    only_bad.mkdir()
+    (only_bad / "x.h5").write_bytes(b"garbage")
+    names = {"missing": tmp_path / "missing", "empty": tmp_path / "empty", "copy": copy,
+             "existing": tmp_path / "existing.uff", "only_bad": only_bad}
+    result = run(*(a.format(**names) for a in args))
+    assert result.exit_code == EXIT_INPUT, result.output
+    assert match in " ".join(result.stderr.replace("│", " ").split()), result.stderr
+    assert not (copy / "analysis").exists()
