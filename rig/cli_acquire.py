@@ -96,19 +96,33 @@ def acquire(
         workers: Annotated[int | None, typer.Option(
             "--workers", help="Worker processes for simulated runs (default: one per core).")
         ] = None,
+        view: Annotated[bool | None, typer.Option(
+            "--view/--no-view", help="Live view in a rerun viewer (default: on where a viewer "
+                                     "can be spawned: a display, not CI).")] = None,
+        rrd: Annotated[Path | None, typer.Option(
+            "--rrd", help="Save the live recording to this .rrd file (new).", dir_okay=False)
+        ] = None,
+        serve: Annotated[bool, typer.Option(
+            "--serve", help="Serve the live recording over gRPC for a viewer elsewhere.")] = False,
+        bind: Annotated[str, typer.Option(
+            "--bind", help="Address to serve on (--serve); loopback by default.")] = "127.0.0.1",
 ) -> None:
     """Run a campaign: scenarios x levels x repetitions of a constant-force chirp, into HDF5."""
     from rig.campaign import Selection, run_campaign
     from rig.config import load_campaign
+    from rig.live_hub import HubOptions, can_spawn_viewer, live_factory
 
     with input_errors():
         campaign = load_campaign(campaign_file)
         selection = Selection(scenario or None, levels or None, repetitions)
         progress = Progress()
+        live = HubOptions(view=can_spawn_viewer() if view is None else view, rrd=rrd,
+                          serve=serve, bind=bind)
         try:
-            summaries = run_campaign(campaign, out=out, selection=selection, resume=resume,
-                                     realtime=realtime, confirm=_confirm(yes), report=progress,
-                                     workers=workers)
+            with live_factory(live, campaign.spec.name, campaign.spec.chirp.total_s) as sinks:
+                summaries = run_campaign(campaign, out=out, selection=selection, resume=resume,
+                                         realtime=realtime, confirm=_confirm(yes),
+                                         report=progress, workers=workers, sinks=sinks)
         except KeyboardInterrupt:
             progress.close()
             typer.echo("stopped by Ctrl-C; the interrupted run is recorded as aborted; "

@@ -17,14 +17,17 @@ import signal
 import socket
 import subprocess
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import rerun_cli
 
-from rig.live import LiveTarget, reachable
+from rig.live import LiveTarget, LiveViewFactory, reachable
 
-__all__ = ["HubError", "HubOptions", "LiveHub", "can_spawn_viewer", "free_port", "rerun_binary"]
+__all__ = ["HubError", "HubOptions", "LiveHub", "can_spawn_viewer", "free_port", "live_factory",
+           "rerun_binary"]
 
 START_TIMEOUT_S = 15.0
 STOP_TIMEOUT_S = 10.0
@@ -152,3 +155,13 @@ class LiveHub:
             time.sleep(0.05)
         process.kill()
         raise HubError(f"{what}: expected to listen on {self.url} within {START_TIMEOUT_S} s")
+
+
+@contextmanager
+def live_factory(options: HubOptions, campaign_name: str,
+                 sweep_s: float) -> Iterator[LiveViewFactory | None]:
+    """For `rig acquire`: the hub of `options` while the campaign runs, and the sink factory
+    for `run_campaign(..., sinks=...)` (None if nothing is asked for). One recording per call."""
+    with LiveHub(options) as hub:
+        target = hub.start(f"{campaign_name}:{time.strftime('%Y%m%dT%H%M%S')}")
+        yield None if target is None else LiveViewFactory(target, sweep_s)
