@@ -16,11 +16,16 @@ z(tau) = V exp(L (tau - tau_a)) q + Im(Z e^{i tau}) + p z_c, where Z = (X, i X) 
 particular solution (X the FRF of that system), z_c the static response per unit of the constant
 load p (p = beta s while sliding, p = x_j* while stuck) and q the modal coordinates fixed by the
 state at the phase start tau_a. The decompositions depend on rho only (`PhaseSystems`), so a sweep
-over beta reuses them. An event is bracketed on a grid of at least 24 points per period of the
-fastest eigenvalue (precomputed exponentials) and located by safeguarded Newton on the exact
-solution: a stop (x_j' = 0 while sliding; m_j then sticks if |lam| <= mu beta, else it slides on
-in the direction of lam) and a breakaway (|lam| = mu beta while stuck). Two sign changes closer than
-a grid step (a grazing contact) can be missed; this is the method's resolution limit.
+over beta reuses them. Events are a stop (x_j' = 0 while sliding; m_j then sticks if
+|lam| <= mu beta, else it slides on in the direction of lam) and a breakaway (|lam| = mu beta while
+stuck). Each is bracketed on a grid of at least 24 points per period of the fastest eigenvalue
+(precomputed exponentials), value and slope: a sign change between two grid points, or a local
+minimum of the event function between them that reaches zero (a grazing event the values alone
+miss), and then located by safeguarded Newton on the exact solution. What can still be missed is
+a dip within the first grid step of a phase, or two extrema within one grid step.
+
+The stuck system's FRF and the holding-force amplitude of the fully-stuck orbit need no
+decomposition, so a fully-stuck point costs two small linear solves.
 
 The monodromy matrix of one period (`propagate(..., jacobian=True)`) is the product of the phase
 transition matrices V exp(L dtau) V^-1 and the saltation matrices at the events,
