@@ -83,15 +83,20 @@ def test_beyond_the_stuck_condition_is_the_fully_stuck_frf(rho: float, beta: flo
     assert state.x is not None and np.all(state.x[:, 0] == 0.0)
 
 
+CONFIG_2 = load_model_file(Path(__file__).resolve().parents[2]
+                           / "configs/paper/damping-2.yaml").damaged  # j = 2, d = 1
+
+
 @pytest.mark.parametrize("beta", [0.5, 2.0, 4.0])
-def test_regime_follows_the_linear_breakaway_criterion(beta: float) -> None:
+@pytest.mark.parametrize("chain", [FIG2, CONFIG_2], ids=["fig2", "damping-2-damaged"])
+def test_regime_follows_the_linear_breakaway_criterion(chain: Chain, beta: float) -> None:
     """mu = 1: fully stuck exactly where |holding force| <= beta (the solution is unique)."""
     rho = np.linspace(0.05, 3.0, 60)
-    hold = np.abs(holding_force(FIG2, rho))
+    hold = np.abs(holding_force(chain, rho))
     for r, h in zip(rho, hold, strict=True):
         if abs(h - beta) < 1e-6 * beta:
             continue
-        state = steady_state(FIG2, float(r), beta)
+        state = steady_state(chain, float(r), beta)
         assert state.converged
         assert (state.regime == "stuck") == (h <= beta), (r, h, state.regime)
 
