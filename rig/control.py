@@ -293,7 +293,8 @@ class DriveProfile:
             full = df * np.arange(i0, i1 + 1)
             log_prev = np.log([previous.v_per_n(x) for x in full])
             inside = (full >= grid[0] - 1e-9) & (full <= grid[-1] + 1e-9)
-            weight = 1.0 / min(previous.repetitions + 1, s.memory)
+            known = (full >= previous.f0_hz - 1e-9) & (full <= previous.freq_hz[-1] + 1e-9)
+            weight = np.where(known, 1.0 / min(previous.repetitions + 1, s.memory), 1.0)
             log_run = np.interp(full, grid, log_new)
             grid, log_new = full, np.where(inside, (1 - weight) * log_prev + weight * log_run,
                                            log_prev)

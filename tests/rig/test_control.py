@@ -206,6 +206,14 @@ def test_learn_keeps_previous_values_where_the_run_did_not_reach() -> None:
     assert new.v_per_n(1.0) == pytest.approx(0.3) and new.v_per_n(9.0) == pytest.approx(0.3)
     assert new.v_per_n(3.0) == pytest.approx(0.5)
     assert new.freq_hz[0] == pytest.approx(0.0) and new.freq_hz[-1] == pytest.approx(10.0)
+    # averaging (memory 2) only where the previous profile knew the plant: beyond its grid the
+    # run's values stand alone
+    narrow = DriveProfile(2.5, 0.01, tuple([0.3] * 101), repetitions=1)   # 2.5-3.5 Hz
+    mixed = DriveProfile.learn(f, np.full_like(f, 0.5), np.full_like(f, 1.0), narrow,
+                               settings=LearningConfig(memory=2))
+    assert mixed.v_per_n(3.0) == pytest.approx(math.sqrt(0.3 * 0.5), rel=1e-9)
+    assert mixed.v_per_n(2.2) == pytest.approx(0.5, rel=1e-9)
+    assert mixed.v_per_n(3.8) == pytest.approx(0.5, rel=1e-9)
 
 
 @pytest.mark.parametrize(("kwargs", "match"), [
