@@ -167,6 +167,11 @@ class LiveView:
             raise ValueError(f"cycle_s: expected a finite period > 0 s, got {cycle_s!r}")
         self._cycle_s = cycle_s
         self._frf = LiveFrf(cycle_s=cycle_s, step_hz=self._frf_step_hz, periods=self._frf_periods)
+        if not reachable(self.target.url):  # no stream at all: it would buffer without limit
+            self.muted = True
+            _log.warning("live view: %s does not answer; %s is not streamed", self.target.url,
+                         self.label.run_id)
+            return
         stream = rr.RecordingStream(self.target.application_id,
                                     recording_id=self.target.recording_id, send_properties=False)
         stream.set_sinks(rr.GrpcSink(self.target.url))
@@ -272,8 +277,12 @@ class LiveView:
                    static=False)
 
     def _welch_frf(self, t_end: float) -> None:
-        """Welch H1 of the rows streamed (none if rows were missed): 0.05 Hz bins, coarser for
+        """Welch H1 of the rows streamed (not if rows were missed): 0.05 Hz bins, coarser for
         runs shorter than 80 s so that at least 7 segments fit."""
+        if self.missed:
+            self._event(t_end, f"no Welch FRF here: the live view missed {self.missed} rows "
+                               "(the run file has them all: rig analyze)", "WARN")
+            return
         if not self._welch:
             return
         data = np.concatenate(self._welch)

@@ -80,7 +80,9 @@ class LiveFrf:
         hist = np.concatenate((self._hist, block))
         ph, freq = hist[:, 0], hist[:, 1]
         new_ph = ph[first_new:]
-        ready = new_ph - self.span_rad >= ph[0]
+        # a window must fit in the `history_s` before its row, whatever the block size
+        oldest = np.maximum(np.arange(first_new, len(hist)) - self._keep + 1, 0)
+        ready = new_ph - self.span_rad >= ph[oldest]
         mid_f = np.interp(new_ph - 0.5 * self.span_rad, ph, freq)
         bins = np.where(ready, np.floor(mid_f / self.step_hz + 1e-9), -1).astype(np.int64)
         running = np.maximum.accumulate(np.concatenate(([self._last_bin], bins)))

@@ -1,0 +1,241 @@
+"""Tests of the live view: the live FRF against closed forms, and a recording saved to .rrd during
+a run, read back with rerun's own reader and compared with the run's HDF5 file."""
+
+from __future__ import annotations
+
+import math
+import pickle
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rerun.chunk import RrdReader
+
+from analysis.dataset import read_run
+from rig.channels import CHANNELS, COLUMN
+from rig.excitation import ChirpConfig, ControlConfig, Excitation
+from rig.fakes import LinearBackend
+from rig.live import LiveTarget, LiveView, LiveViewFactory, RunLabel
+from rig.live_blueprint import ENTITIES, run_path
+from rig.live_frf import LiveFrf, LiveFrfError
+from rig.live_hub import HubError, HubOptions, LiveHub, free_port
+from rig.loop import Limits, run_once
+from rig.manifest import PlannedRun
+from rig.recorder import Recorder
+
+LIMITS = Limits(max_force_n=50.0, max_displacement_m=0.1, max_drive_v=5.0,
+                max_drive_slew_v_per_s=1e4)
+COMPLIANCE = 1e-4  # m/N of the linear fake: its transmissibility, exactly
+
+
+def chirp_signals(duration_s: float = 100.0, rate: float = 0.1, dt: float = 1e-3,
+                  delay_s: float = 0.013, gain: float = 3e-4, offset: float = 0.3):
+    """q = 2 sin(phi(t)) + offset, x = gain * 2 sin(phi(t - delay)): H(f) = gain e^(-2j pi f d)
+    up to the chirp's slow change of frequency over the delay."""
+    t = np.arange(0.0, duration_s, dt)
+    phase = np.pi * rate * t ** 2
+    q = 2.0 * np.sin(phase) + offset
+    x = gain * 2.0 * np.sin(np.pi * rate * (t - delay_s) ** 2)
+    return phase, rate * t, q, x
+
+
+def feed(frf: LiveFrf, block: int, *arrays: np.ndarray) -> None:
+    for i in range(0, len(arrays[0]), block):
+        frf.add(*(a[i:i + block] for a in arrays))
+
+
+def test_live_frf_of_a_gain_and_delay_matches_the_closed_form() -> None:
+    phase, freq, q, x = chirp_signals()
+    frf = LiveFrf(cycle_s=1e-3, step_hz=0.05, periods=2)
+    feed(frf, 100, phase, freq, q, x)
+    f, h = frf.f_hz, frf.h
+    sel = f > 0.5
+    assert np.count_nonzero(sel) > 150
+    np.testing.assert_allclose(np.abs(h[sel]), 3e-4, rtol=3e-3)  # the offset is rejected
+    np.testing.assert_allclose(np.angle(h[sel]), -2 * np.pi * f[sel] * 0.013, atol=3e-3)
+    bins = np.floor(f / 0.05 + 1e-9)
+    assert np.all(np.diff(bins) == 1)  # one point per 0.05 Hz bin, in sweep order
+
+
+def test_live_frf_does_not_depend_on_the_block_size_and_keeps_a_bounded_history() -> None:
+    arrays = chirp_signals(duration_s=40.0)
+    small, large = (LiveFrf(cycle_s=1e-3, history_s=5.0) for _ in range(2))
+    feed(small, 37, *arrays)
+    feed(large, 4096, *arrays)
+    np.testing.assert_allclose(small.f_hz, large.f_hz, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(small.h, large.h, rtol=1e-9)
+    assert len(small._hist) <= 5000 and len(large._hist) <= 5000
+
+
+def test_live_frf_leaves_out_rows_whose_phase_does_not_advance() -> None:
+    phase, freq, q, x = chirp_signals(duration_s=30.0)
+    ref = LiveFrf(cycle_s=1e-3)
+    feed(ref, 500, phase, freq, q, x)
+    held = LiveFrf(cycle_s=1e-3)  # the loop's first rows and ramp-down repeat the phase
+    rep = np.r_[0, 0, np.arange(len(phase)), [len(phase) - 1] * 50]
+    feed(held, 500, phase[rep], freq[rep], q[rep], x[rep])
+    np.testing.assert_allclose(held.h, ref.h, rtol=1e-12)
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"cycle_s": 0.0}, r"cycle_s: expected a finite value > 0, got 0.0"),
+    ({"cycle_s": 1e-3, "step_hz": math.nan}, r"step_hz: expected a finite value > 0, got nan"),
+    ({"cycle_s": 1e-3, "history_s": -1.0}, r"history_s: expected a finite value > 0, got -1.0"),
+    ({"cycle_s": 1e-3, "periods": 0}, r"periods: expected an integer >= 1, got 0"),
+    ({"cycle_s": 1e-3, "periods": 1.5}, r"periods: expected an integer >= 1, got 1.5"),
+])
+def test_live_frf_bad_parameters(kwargs: dict, match: str) -> None:
+    with pytest.raises(LiveFrfError, match=match):
+        LiveFrf(**kwargs)
+
+
+# -- a recording of a run, read back ----------------------------------------------------------
+
+def read_rrd(path: Path) -> dict[str, list]:
+    """entity path -> list of (static, record batch) of its chunks."""
+    out: dict[str, list] = defaultdict(list)
+    for chunk in RrdReader(path).stream():
+        out[chunk.entity_path.lstrip("/")].append((chunk.is_static, chunk.to_record_batch()))
+    return out
+
+
+def scalars(batches: list) -> tuple[np.ndarray, np.ndarray]:
+    """Times (int ns) and values of a Scalars entity, sorted by time."""
+    times = np.concatenate([b.column("time").cast("int64").to_numpy() for _, b in batches])
+    values = np.concatenate([b.column("Scalars:scalars").flatten().to_numpy() for _, b in batches])
+    order = np.argsort(times, kind="stable")
+    return times[order], values[order]
+
+
+def texts(batches: list) -> list[str]:
+    return [t for _, b in batches for t in b.column("TextLog:text").flatten().to_pylist()]
+
+
+def bar_values(batch) -> np.ndarray:
+    """The values of the last BarChart row of a record batch (a 1-D tensor)."""
+    (tensor,) = batch.column("BarChart:values")[-1].as_py()
+    return np.asarray(tensor["buffer"], dtype=float)
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, LiveView]:
+    """A 6 s chirp on the linear fake, recorded to HDF5 and saved to .rrd through the hub."""
+    tmp = tmp_path_factory.mktemp("live")
+    chirp = ChirpConfig(f_start_hz=0.5, f_stop_hz=10.0, duration_s=6.0, fade_in_s=0.5,
+                        fade_out_s=0.2)
+    stimulus = Excitation(chirp, ControlConfig(), 1.0, 1e-3)
+    h5, rrd = tmp / "rep01.h5", tmp / "run.rrd"
+    with LiveHub(HubOptions(rrd=rrd, port=free_port())) as hub:
+        target = hub.start("test-campaign")
+        assert target is not None
+        view = LiveView(target, RunLabel("safe/L1-1N/rep01", 1, 1.0, chirp.total_s))
+        result = run_once(LinearBackend(keep_drives=False), stimulus,
+                          Recorder(h5, config_yaml="", metadata={}), limits=LIMITS,
+                          realtime=False, ramp_s=0.1, sinks=[view])
+    assert result.status == "complete"
+    return h5, rrd, view
+
+
+def test_the_rrd_holds_every_documented_entity_of_the_run(recorded) -> None:
+    _, rrd, view = recorded
+    found = read_rrd(rrd)
+    base = run_path("safe/L1-1N/rep01")
+    assert view.missed == 0 and not view.muted
+    missing = [k for k in ENTITIES.values() if f"{base}/{k}" not in found]
+    assert missing == []
+    assert RrdReader(rrd).blueprints(), "the layout is sent with the recording"
+    assert [r.recording_id for r in RrdReader(rrd).recordings()] == ["test-campaign"]
+
+
+def test_the_rrd_signals_match_the_hdf5_file_sample_for_sample(recorded) -> None:
+    h5, rrd, _ = recorded
+    run = read_run(h5)
+    found = read_rrd(rrd)
+    base = run_path("safe/L1-1N/rep01")
+    expected_ns = np.round(run.column("time_s") * 1e9).astype(np.int64)
+    for key, column in (("drive", "drive_v"), ("force", "force_n"),
+                        ("displacement", "displacement_m"), ("chirp_freq", "chirp_freq_hz")):
+        times, values = scalars(found[f"{base}/{ENTITIES[key]}"])
+        assert len(values) == len(run.samples) == run.stop["rows"]
+        np.testing.assert_array_equal(times, expected_ns)
+        np.testing.assert_array_equal(values, run.column(column))
+    for key, column in (("amplitude", "force_amplitude_n"), ("target", "target_force_n")):
+        times, values = scalars(found[f"{base}/{ENTITIES[key]}"])
+        positive = run.column(column) > 0
+        np.testing.assert_array_equal(times, expected_ns[positive])
+        np.testing.assert_allclose(values, 20 * np.log10(run.column(column)[positive]),
+                                   rtol=0, atol=1e-12)
+
+
+def test_the_rrd_events_and_frfs(recorded) -> None:
+    _, rrd, _ = recorded
+    found = read_rrd(rrd)
+    base = run_path("safe/L1-1N/rep01")
+    log = texts(found[f"{base}/events"])
+    assert log[0].startswith("run safe/L1-1N/rep01 started, level 1 (1 N): fake backend")
+    assert log[-1].startswith("run safe/L1-1N/rep01 ended: complete (")
+    assert any(t.startswith("progress 100 %") for t in log)
+    # the linear fake's transmissibility is COMPLIANCE exactly: -80 dB, 0 deg
+    live = [b for _, b in found[f"{base}/{ENTITIES['live_magnitude']}"]][-1]
+    np.testing.assert_allclose(bar_values(live), 20 * math.log10(COMPLIANCE), atol=1e-6)
+    phase = [b for _, b in found[f"{base}/{ENTITIES['live_phase']}"]][-1]
+    np.testing.assert_allclose(bar_values(phase), 0.0, atol=1e-6)
+    static, welch = found[f"{base}/{ENTITIES['welch_magnitude']}"][-1]
+    assert static, "the Welch FRF is static: it stays in the overlay of the levels"
+    np.testing.assert_allclose(bar_values(welch), 20 * math.log10(COMPLIANCE), atol=1e-6)
+
+
+def test_a_hub_that_is_gone_mutes_the_view_instead_of_buffering() -> None:
+    target = LiveTarget(f"rerun+http://127.0.0.1:{free_port()}/proxy", "nobody-listens")
+    view = LiveView(target, RunLabel("safe/L1-1N/rep01"))
+    view.open(1e-3, "no hub")
+    assert view.muted
+    rows = np.zeros((100, len(CHANNELS)))
+    rows[:, COLUMN["time_s"]] = np.arange(100) * 1e-3
+    view.consume(rows)
+    view.close("complete", "")
+    assert view.rows == 0
+
+
+def test_rows_the_lossy_reader_missed_are_counted_and_said(tmp_path: Path) -> None:
+    rrd = tmp_path / "gap.rrd"
+    with LiveHub(HubOptions(rrd=rrd, port=free_port())) as hub:
+        target = hub.start("gap")
+        assert target is not None
+        view = LiveView(target, RunLabel("r"))
+        view.open(1e-3, "gap")
+        rows = np.zeros((300, len(CHANNELS)))
+        rows[:, COLUMN["time_s"]] = np.arange(300) * 1e-3
+        rows[:, COLUMN["ok"]] = 1.0
+        rows[150:152, COLUMN["ok"]] = 0.0
+        view.consume(rows[:100])
+        view.consume(rows[140:])  # 40 rows overtaken
+        view.close("complete", "")
+    assert (view.missed, view.rows, view.bad_cycles) == (40, 260, 2)
+    log = texts(read_rrd(rrd)["runs/r/events"])
+    assert any("missed 40 rows before t = 0.140 s" in t for t in log)
+    assert any(t.startswith("fault: 2 cycle(s) with stale inputs") for t in log)
+    assert log[-2].startswith("no Welch FRF here: the live view missed 40 rows")
+    assert "runs/r/welch_frf/magnitude_db" not in read_rrd(rrd)
+
+
+def test_the_factory_pickles_and_labels_each_run() -> None:
+    factory = LiveViewFactory(LiveTarget("rerun+http://127.0.0.1:1/proxy", "c"), sweep_s=202.0)
+    (view,) = pickle.loads(pickle.dumps(factory))(PlannedRun("bolt", 3, 5.0, 7))
+    assert (view.label, view.lossless, view.path) == (
+        RunLabel("bolt/L3-5N/rep07", 3, 5.0, 202.0), False, "runs/bolt/L3-5N/rep07")
+
+
+@pytest.mark.parametrize(("options", "match"), [
+    (HubOptions(port=0, rrd=Path("x.rrd")), r"port: expected 1..65535, got 0"),
+    (HubOptions(rrd=Path(__file__)), r"--rrd: expected a new file, got existing"),
+])
+def test_hub_bad_options(options: HubOptions, match: str) -> None:
+    with pytest.raises(HubError, match=match):
+        LiveHub(options)
+
+
+def test_a_hub_asking_for_nothing_gives_no_target() -> None:
+    with LiveHub(HubOptions()) as hub:
+        assert hub.start("x") is None
