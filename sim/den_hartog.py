@@ -36,7 +36,8 @@ from sim.model import ModelError
 
 __all__ = ["DenHartog", "continuous_boundary", "den_hartog", "undamped_amplitude"]
 
-_NODES = 400  # Gauss-Legendre nodes on a half period (the free oscillation has pi / rho rad)
+_NODES = 100  # Gauss-Legendre nodes on a half period (the free oscillation spans pi / rho rad)
+_SAMPLES = 4000  # points on a half period where the velocity is checked for a stop
 
 
 @dataclass(frozen=True)
@@ -93,20 +94,25 @@ def den_hartog(rho: float, beta: float, c: float = 0.0, mu: float = 1.0) -> DenH
         return None
     roots = [(-qb + sign * math.sqrt(disc)) / (2 * qa) for sign in (1.0, -1.0)]
     best = max((particular + t * null for t in roots), key=lambda y: y[0])
-    amplitude, a, b, p1, p2 = (float(v) for v in best)
+    amplitude, a, b, p1, p2 = (float(value) for value in best)
     if amplitude <= 0:
         return None
     theta = math.fmod(float(np.angle(complex(p1, p2) / h)) + 2 * math.pi, 2 * math.pi)
+
+    def orbit(u: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        decay = np.exp(-s * u)
+        x = decay * (a * np.cos(w * u) + b * np.sin(w * u)) + p1 * np.sin(u) + p2 * np.cos(u)
+        v = (decay * ((w * b - s * a) * np.cos(w * u) - (w * a + s * b) * np.sin(w * u))
+             + p1 * np.cos(u) - p2 * np.sin(u))
+        return x - beta, v
+
     nodes, weights = _gauss()
     u = 0.5 * math.pi * (nodes + 1)
-    decay = np.exp(-s * u)
-    x = decay * (a * np.cos(w * u) + b * np.sin(w * u)) + p1 * np.sin(u) + p2 * np.cos(u) - beta
-    v = (decay * ((w * b - s * a) * np.cos(w * u) - (w * a + s * b) * np.sin(w * u))
-         + p1 * np.cos(u) - p2 * np.sin(u))
-    integral = 0.5 * math.pi * np.sum(weights * x * np.exp(-1j * (u + theta)))
+    integral = 0.5 * math.pi * np.sum(weights * orbit(u)[0] * np.exp(-1j * (u + theta)))
     harmonic = complex(2 * 1j / math.pi * integral)  # both halves contribute alike
+    inside = math.pi * np.arange(1, _SAMPLES) / _SAMPLES
+    velocity_margin = float(np.min(orbit(inside)[1] / (inside * (math.pi - inside))))
     stop_margin = amplitude + math.sin(theta) - mu * beta
-    velocity_margin = float(np.min(v / (u * (math.pi - u))))
     return DenHartog(amplitude, theta, harmonic, stop_margin > 0 and velocity_margin > 0,
                      stop_margin, velocity_margin)
 
