@@ -91,7 +91,7 @@ def regimes(config: ConfigArgument, rho: RhoOption = None,
             json: JsonOption = None, csv: CsvOption = None, plot: PlotOption = None) -> None:
     """Fig. 2(b): the regime of the exact steady state (continuous, stick-slip, stuck) on a
     (rho, beta) grid, with the linear breakaway frequencies and beta_lim. Default rho: 120
-    uniform points over the default band."""
+    uniform points from rho_f / 120 to rho_f."""
     with input_errors():
         from rig.simulate import regime_study
 

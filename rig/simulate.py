@@ -26,6 +26,7 @@ from rig.study_grids import (
     Span,
     StudyInputError,
     beta_values,
+    default_rho_stop,
     dof_index,
     rho_values,
     stuck_or_none,
@@ -153,11 +154,14 @@ def _paper_xi_star(chain: Chain) -> float | None:
 
 def regime_study(model: Model, rho: Grid = None, beta: Grid = None, *,
                  refine: bool = False) -> RegimeStudy:
-    """Regimes of the safe chain on rho x beta (default: the default band, `DEFAULT_REGIME_POINTS`
-    uniform rho; beta geometric from 0.05 to 1.5 beta_lim)."""
+    """Regimes of the safe chain on rho x beta (default: `DEFAULT_REGIME_POINTS`, rho uniform
+    from rho_f / n to rho_f of the default band, beta geometric from 0.05 to 1.5 beta_lim)."""
     chain = model.safe
     n_rho, n_beta = DEFAULT_REGIME_POINTS
-    rho_grid = rho_values(rho, [chain], refine=refine, points=n_rho)
+    if rho is None:  # a uniform map: n_rho steps of rho_f / n_rho (the lowest rho are costly)
+        stop = default_rho_stop([chain])
+        rho = Span(stop / n_rho, stop, n_rho)
+    rho_grid = rho_values(rho, [chain], refine=refine)
     if beta is None:
         limit = linear.beta_lim(chain)
         beta = Span(0.05, 1.5 * limit if math.isfinite(limit) else 100.0, n_beta)
