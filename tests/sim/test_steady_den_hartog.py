@@ -8,8 +8,9 @@ import math
 import numpy as np
 import pytest
 
+import sim.continuous
 from sim.den_hartog import continuous_boundary, den_hartog, undamped_amplitude
-from sim.model import Chain, ModelError, Structure
+from sim.model import Chain, ModelError, Structure, paper_structure
 from sim.piecewise import PhaseSystems, propagate
 from sim.steady import steady_state
 
@@ -97,3 +98,22 @@ def test_closed_form_bad_input(kwargs: dict, message: str) -> None:
     args = {"rho": 1.0, "beta": 0.1, "c": 0.1, "mu": 1.0} | kwargs
     with pytest.raises(ModelError, match=message):
         den_hartog(**args)
+
+
+@pytest.mark.parametrize("rho", [0.6, 0.9, 1.3, 2.0, 3.0])
+def test_boundary_agrees_with_the_appendix_a_construction(rho: float) -> None:
+    """Two derivations of the undamped SDOF boundary: this closed form and `sim.continuous`
+    (Eq. A.3 with its missing square restored)."""
+    appendix = sim.continuous.continuous_boundary(oscillator(0.0), [rho])[0]
+    assert continuous_boundary(rho) == pytest.approx(appendix, rel=1e-6)
+
+
+@pytest.mark.parametrize("rho", [0.3, 0.6, 0.9, 1.1, 1.5, 2.0])
+def test_solver_regime_flips_at_the_appendix_a_boundary_of_a_2dof_chain(rho: float) -> None:
+    """Undamped fig2 (j = 1, d = 2): continuous just below the Eq. (A.3) boundary, stick-slip
+    just above it."""
+    chain = Chain.from_structure(paper_structure(lam=4, gamma=5, alpha=0, c=0), driven=1,
+                                 contact=0)
+    boundary = sim.continuous.continuous_boundary(chain, [rho])[0]
+    assert steady_state(chain, rho, boundary * (1 - 1e-3)).regime == "continuous"
+    assert steady_state(chain, rho, boundary * (1 + 1e-3)).regime == "stick-slip"
