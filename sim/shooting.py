@@ -27,7 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from sim.piecewise import TWO_PI, Period, PhaseSystems, propagate
+from sim.phases import TWO_PI, PhaseSystems
+from sim.piecewise import Period, propagate
 
 __all__ = ["Outcome", "Shooting"]
 

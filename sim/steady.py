@@ -43,7 +43,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sim.model import Chain, ModelError
-from sim.piecewise import TWO_PI, EventLimitError, PhaseSystems
+from sim.phases import TWO_PI, PhaseSystems
+from sim.piecewise import EventLimitError
 from sim.shooting import Outcome, Shooting
 
 __all__ = ["SteadyState", "steady_state"]

@@ -14,7 +14,8 @@ from sim import shooting
 from sim.linear import breakaway_frequencies, frf, holding_force, stuck_frf
 from sim.model import Chain, ModelError, Structure
 from sim.model_config import load_model_file
-from sim.piecewise import Period, PhaseSystems, propagate
+from sim.phases import PhaseSystems
+from sim.piecewise import Period, propagate
 from sim.steady import SteadyState, steady_state
 
 FIG2 = load_model_file(Path(__file__).resolve().parents[2] / "configs/paper/fig2.yaml").safe

@@ -11,7 +11,8 @@ import pytest
 import sim.continuous
 from sim.den_hartog import continuous_boundary, den_hartog, undamped_amplitude
 from sim.model import Chain, ModelError, Structure, paper_structure
-from sim.piecewise import PhaseSystems, propagate
+from sim.phases import PhaseSystems
+from sim.piecewise import propagate
 from sim.steady import steady_state
 
 

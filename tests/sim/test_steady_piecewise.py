@@ -12,7 +12,8 @@ import pytest
 import scipy.linalg
 
 from sim.model_config import load_model_file
-from sim.piecewise import PhaseSystems, propagate
+from sim.phases import PhaseSystems
+from sim.piecewise import propagate
 from sim.steady import steady_state
 
 FIG2 = load_model_file(Path(__file__).resolve().parents[2] / "configs/paper/fig2.yaml").safe
