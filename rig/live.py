@@ -33,7 +33,7 @@ import rerun as rr
 
 from analysis.frf import DEFAULT_RESOLUTION_HZ, FrfError, frf_with_coherence
 from rig.channels import COLUMN
-from rig.live_blueprint import ENTITIES, TIMELINE, blueprint, level_color, run_path
+from rig.live_blueprint import TIMELINE, blueprint, entity_path, level_color, run_path
 from rig.live_frf import LiveFrf
 
 if TYPE_CHECKING:
@@ -227,7 +227,7 @@ class LiveView:
 
     def _send(self, entity: str, times: np.ndarray, columns: rr.ComponentColumnList) -> None:
         assert self._stream is not None
-        self._stream.send_columns(f"{self.path}/{ENTITIES[entity]}",
+        self._stream.send_columns(entity_path(entity, self.label.run_id),
                                   indexes=[rr.TimeColumn(TIMELINE, duration=times)],
                                   columns=columns)
 
@@ -308,6 +308,6 @@ class LiveView:
         if coherence is not None and gamma2 is not None:
             values.append((coherence, gamma2))
         for entity, v in values:
-            self._stream.log(f"{self.path}/{ENTITIES[entity]}",
+            self._stream.log(entity_path(entity, self.label.run_id),
                              rr.BarChart(v, abscissa=f_hz, widths=width, color=color),
                              static=static)

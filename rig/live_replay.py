@@ -18,7 +18,7 @@ from rig.live import LiveTarget, LiveView, RunLabel
 
 __all__ = ["ReplayError", "label_of", "replay", "run_files"]
 
-BLOCK_ROWS = 10_000
+BLOCK_ROWS = 1000  # 1 s at 1 kHz: the live FRF and the progress grow as in the live run
 
 
 class ReplayError(ValueError):

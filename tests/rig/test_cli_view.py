@@ -15,7 +15,7 @@ from analysis.dataset import read_run
 from rig.cli import app
 from rig.excitation import ChirpConfig, ControlConfig, Excitation
 from rig.fakes import LinearBackend
-from rig.live_blueprint import ENTITIES
+from rig.live_blueprint import entity_path
 from rig.loop import Limits, run_once
 from rig.recorder import Recorder
 
@@ -61,9 +61,9 @@ def test_a_campaign_folder_replays_every_run_into_the_documented_entities(
     for run_id in ("safe/L1-1N/rep01", "safe/L2-3N/rep01"):
         n = len(read_run(campaign / "runs" / f"{run_id}.h5").samples)
         for key in ("drive", "force", "displacement", "chirp_freq"):
-            assert rows[f"runs/{run_id}/{ENTITIES[key]}"] == n
+            assert rows[entity_path(key, run_id)] == n
         for key in ("events", "live_magnitude", "welch_magnitude", "welch_phase", "progress"):
-            assert rows[f"runs/{run_id}/{ENTITIES[key]}"] >= 1
+            assert rows[entity_path(key, run_id)] >= 1
 
 
 def test_a_replayed_run_has_the_file_s_values(campaign: Path, tmp_path: Path) -> None:

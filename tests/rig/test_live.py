@@ -17,7 +17,7 @@ from rig.channels import CHANNELS, COLUMN
 from rig.excitation import ChirpConfig, ControlConfig, Excitation
 from rig.fakes import LinearBackend
 from rig.live import LiveTarget, LiveView, LiveViewFactory, RunLabel
-from rig.live_blueprint import ENTITIES, run_path
+from rig.live_blueprint import ENTITIES, entity_path
 from rig.live_frf import LiveFrf, LiveFrfError
 from rig.live_hub import HubError, HubOptions, LiveHub, free_port
 from rig.loop import Limits, run_once
@@ -140,9 +140,8 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Live
 def test_the_rrd_holds_every_documented_entity_of_the_run(recorded) -> None:
     _, rrd, view = recorded
     found = read_rrd(rrd)
-    base = run_path("safe/L1-1N/rep01")
     assert view.missed == 0 and not view.muted
-    missing = [k for k in ENTITIES.values() if f"{base}/{k}" not in found]
+    missing = [k for k in ENTITIES if entity_path(k, "safe/L1-1N/rep01") not in found]
     assert missing == []
     assert RrdReader(rrd).blueprints(), "the layout is sent with the recording"
     assert [r.recording_id for r in RrdReader(rrd).recordings()] == ["test-campaign"]
@@ -152,16 +151,16 @@ def test_the_rrd_signals_match_the_hdf5_file_sample_for_sample(recorded) -> None
     h5, rrd, _ = recorded
     run = read_run(h5)
     found = read_rrd(rrd)
-    base = run_path("safe/L1-1N/rep01")
+    run_id = "safe/L1-1N/rep01"
     expected_ns = np.round(run.column("time_s") * 1e9).astype(np.int64)
     for key, column in (("drive", "drive_v"), ("force", "force_n"),
                         ("displacement", "displacement_m"), ("chirp_freq", "chirp_freq_hz")):
-        times, values = scalars(found[f"{base}/{ENTITIES[key]}"])
+        times, values = scalars(found[entity_path(key, run_id)])
         assert len(values) == len(run.samples) == run.stop["rows"]
         np.testing.assert_array_equal(times, expected_ns)
         np.testing.assert_array_equal(values, run.column(column))
     for key, column in (("amplitude", "force_amplitude_n"), ("target", "target_force_n")):
-        times, values = scalars(found[f"{base}/{ENTITIES[key]}"])
+        times, values = scalars(found[entity_path(key, run_id)])
         positive = run.column(column) > 0
         np.testing.assert_array_equal(times, expected_ns[positive])
         np.testing.assert_allclose(values, 20 * np.log10(run.column(column)[positive]),
@@ -171,17 +170,17 @@ def test_the_rrd_signals_match_the_hdf5_file_sample_for_sample(recorded) -> None
 def test_the_rrd_events_and_frfs(recorded) -> None:
     _, rrd, _ = recorded
     found = read_rrd(rrd)
-    base = run_path("safe/L1-1N/rep01")
-    log = texts(found[f"{base}/events"])
+    run_id = "safe/L1-1N/rep01"
+    log = texts(found[entity_path("events", run_id)])
     assert log[0].startswith("run safe/L1-1N/rep01 started, level 1 (1 N): fake backend")
     assert log[-1].startswith("run safe/L1-1N/rep01 ended: complete (")
     assert any(t.startswith("progress 100 %") for t in log)
     # the linear fake's transmissibility is COMPLIANCE exactly: -80 dB, 0 deg
-    live = [b for _, b in found[f"{base}/{ENTITIES['live_magnitude']}"]][-1]
+    live = [b for _, b in found[entity_path('live_magnitude', run_id)]][-1]
     np.testing.assert_allclose(bar_values(live), 20 * math.log10(COMPLIANCE), atol=1e-6)
-    phase = [b for _, b in found[f"{base}/{ENTITIES['live_phase']}"]][-1]
+    phase = [b for _, b in found[entity_path('live_phase', run_id)]][-1]
     np.testing.assert_allclose(bar_values(phase), 0.0, atol=1e-6)
-    static, welch = found[f"{base}/{ENTITIES['welch_magnitude']}"][-1]
+    static, welch = found[entity_path('welch_magnitude', run_id)][-1]
     assert static, "the Welch FRF is static: it stays in the overlay of the levels"
     np.testing.assert_allclose(bar_values(welch), 20 * math.log10(COMPLIANCE), atol=1e-6)
 
@@ -217,7 +216,7 @@ def test_rows_the_lossy_reader_missed_are_counted_and_said(tmp_path: Path) -> No
     assert any("missed 40 rows before t = 0.140 s" in t for t in log)
     assert any(t.startswith("fault: 2 cycle(s) with stale inputs") for t in log)
     assert log[-2].startswith("no Welch FRF here: the live view missed 40 rows")
-    assert "runs/r/welch_frf/magnitude_db" not in read_rrd(rrd)
+    assert entity_path("welch_magnitude", "r") not in read_rrd(rrd)
 
 
 def test_the_factory_pickles_and_labels_each_run() -> None:
