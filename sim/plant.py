@@ -5,17 +5,20 @@ Per cycle: the DAC quantizes and saturates the drive; the structure, the exciter
 actuator mass with its own friction, stinger) and the Coulomb joints advance exactly; the load cell
 (noise, ADC resolution, range) and the encoder (counts) are read at the end of the cycle.
 
-Stick-slip is exact to cycle / 2^12: each stick configuration of the contacts is linear, its exact
-ZOH step is cached (`sim.plant_dynamics`), and a cycle is checked at its end for an event (a
-sliding contact's velocity through zero, a stuck contact's holding force beyond its static level)
-or a hint of one inside it (a velocity minimum near zero, a holding force near its limit). Only
-then is the cycle redone in dyadic pieces that halve around the event down to cycle / 2^12; the
-contact changes state there (sticks, or slides on, either way) and the cycle is finished in the new
-configuration. This assumes no contact velocity has two extrema inside one piece: pieces are kept
-shorter than a quarter of the plant's shortest natural period.
+Stick-slip is exact up to errors of order (cycle / 2^12)^2: each stick configuration of the
+contacts is linear, its exact ZOH step is cached (`sim.plant_dynamics`), and a cycle is checked at
+its end for an event (a sliding contact's velocity through zero, a stuck contact's holding force
+beyond its static level) or a hint of one inside it (a velocity minimum near zero, a holding force
+near its limit). Only then is the cycle redone in dyadic pieces that halve around the event down
+to cycle / 2^12, the event located inside the last piece by interpolation; the contact changes
+state there (sticks, or slides on, either way) and the cycle is finished in the new configuration.
+This assumes that no contact velocity has two extrema inside one piece: pieces are kept shorter
+than a quarter of the plant's shortest natural period.
 
-Noise and the run-to-run scatter of the joints' friction levels come from `seed`: the same seed
-gives the same run, `reset()` restarts it.
+The ambient force and the load cell's noise, and the run-to-run scatter of the joints' friction
+levels, come from `seed`: the same seed gives the same run, `reset()` restarts it. In direct mode
+(a test mode, no exciter) the measured force is the force held over the cycle just ended, so its
+fundamental lags the samples by half a cycle.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from sim.plant_config import SAFE, PlantConfig, load_plant
 from sim.plant_dynamics import (
     FRICTION0,
     LEVELS,
+    Assembly,
     Configuration,
     Contact,
     Discretization,
@@ -248,23 +252,48 @@ class Plant:
                 continue
             if self._track:
                 self._account(cfg, level)
-            self._a, self._b = b, a
-            self._obs = ob
             if code == 2:
-                self._transition()
+                self._event_inside(self._obs, ob)
+            else:
+                self._a, self._b = b, a
+                self._obs = ob
             t += 1 << (LEVELS - level)
             while level > self._l0 and t % (1 << (LEVELS - level + 1)) == 0:
                 level -= 1
 
-    def _transition(self) -> None:
-        """Contacts change state at the current state: a stopping one has its velocity set to zero
-        and sticks if the holding force is within its static level, else slides the other way; a
-        stuck one whose holding force exceeds its static level slides in the direction of that
-        force."""
+    def _event_inside(self, oa: list[float], ob: list[float]) -> None:
+        """An event inside the finest piece from self._a to self._b (observations oa, ob): the
+        state where the first event function (s v of a sliding contact, static level - |holding
+        force| of a stuck one) crosses zero, by linear interpolation, the transition there, and
+        the rest of the piece in the new configuration by one Euler step (both errors are of the
+        order of the piece squared, 6e-14 s^2 at a 1 ms cycle)."""
+        nc = self._nc
+        crossing = {}
+        for i in range(nc):
+            s = self._sign[i]
+            if s:
+                ga, gb = s * oa[2 * nc + i], s * ob[2 * nc + i]
+            else:
+                ga, gb = self._fs[i] - abs(oa[i]), self._fs[i] - abs(ob[i])
+            if gb <= 0.0:
+                crossing[i] = ga / (ga - gb) if ga > 0.0 else 0.0
+        theta = min(crossing.values(), default=0.0)
+        za, zb = self._a[1], self._b[1]
+        za += theta * (zb - za)
+        self._transition({i for i, th in crossing.items() if th <= theta})
+        za += ((1.0 - theta) * self.cycle_s / (1 << LEVELS)) * (self._cfg.flow @ za)
+        np.dot(self._cfg.obs, za, out=self._a[3])
+        self._obs = self._a[3].tolist()
+
+    def _transition(self, events: set[int]) -> None:
+        """The contacts `events` (and any other at its limit) change state at the current state: a
+        sliding one stops, has its velocity set to zero, and sticks if the holding force is within
+        its static level, else slides the other way; a stuck one slides in the direction of its
+        holding force."""
         nc = self._nc
         z = self._a[1]
-        stopping = [i for i in range(nc)
-                    if self._sign[i] and self._sign[i] * z[self._vel_index[i]] <= 0.0]
+        stopping = [i for i in range(nc) if self._sign[i] and (
+            i in events or self._sign[i] * z[self._vel_index[i]] <= 0.0)]
         for i in stopping:
             v = float(z[self._vel_index[i]])
             self._energy[3] += 0.5 * v * v / self._inv_m[i]
@@ -272,9 +301,13 @@ class Plant:
         hold = (self._hold @ z).tolist()
         for i in range(nc):
             f = hold[i]
-            if i in stopping or (self._sign[i] == 0 and abs(f) > self._fs[i]):
+            if i in stopping:
                 self._sign[i] = 0 if abs(f) <= self._fs[i] else (1 if f > 0 else -1)
-                z[FRICTION0 + i] = -self._sign[i] * self._fk[i]
+            elif self._sign[i] == 0 and (i in events or abs(f) > self._fs[i]):
+                self._sign[i] = 1 if f > 0 else -1
+            else:
+                continue
+            z[FRICTION0 + i] = -self._sign[i] * self._fk[i]
         self._b[1][FRICTION0:FRICTION0 + nc] = z[FRICTION0:FRICTION0 + nc]
         self._config_changed()
         np.dot(self._cfg.obs, z, out=self._a[3])
@@ -330,6 +363,16 @@ class Plant:
     def drive_v(self) -> float:
         """The drive the amplifier received in the last cycle (after the DAC), V."""
         return self._u0
+
+    @property
+    def ambient_n(self) -> float:
+        """The ambient force on the driven mass in the last cycle, N."""
+        return self._ambient_n
+
+    @property
+    def assembly(self) -> Assembly:
+        """The assembled linear system (structure + exciter) the plant steps."""
+        return self._asm
 
     @property
     def true_force_n(self) -> float:
