@@ -23,6 +23,7 @@ from sim.phases import LinearSystem, PhaseSystems
 __all__ = ["breakaway", "slip_stop"]
 
 Scalar = Callable[[float], tuple[float, float]]  # tau -> (value, derivative) of an event function
+_BLOCK = 128  # grid samples evaluated at a time
 
 
 def _refine(fun: Scalar, a: float, b: float, fa: float, fb: float) -> float:
@@ -81,27 +82,16 @@ def _first_root(system: LinearSystem, r: NDArray[np.complex128], c: complex, sta
     """The first tau in (start, end] where one of g_b = sigma_b F + kappa_b (>= 0 at `start`)
     reaches 0, and which b; F(tau) = Re sum r e^{L (tau - start)} + Im(c e^{i (tau - start)}).
 
-    F and F' are sampled at start + k step (k = 1..count) and at `end`. A sign change between
-    two samples is bracketed there; a dip below 0 between two samples (a grazing event the
-    grid does not see) is found at the local minimum of g_b, where its slope changes sign; only
-    a dip inside the first grid step can be missed.
+    F and F' are sampled at start + k step (k = 1..count) and at `end`, a block of samples at a
+    time (blocks also keep each product small enough that OpenBLAS does not spread it over
+    threads, which costs milliseconds on a busy machine), until a block holds an event.
     """
     terms = _terms(system.eigenvalues, r)
     count = _grid_count(system, start, end)
-    phasors = c * system.phasors[1:count + 1]
-    f, df = np.empty(count + 1), np.empty(count + 1)
-    f[:count] = (system.table[1:count + 1] @ r).real + phasors.imag
-    df[:count] = (system.slopes[1:count + 1] @ r).real + phasors.real
-    f[count], df[count], _ = _evaluate(terms, c, end - start)
     # how far F can sag between two grid points below the lower of them: step^2 / 8 max|F''|
     sag = system.step**2 / 8 * (float(np.abs(r * system.eigenvalues**2).sum()) + abs(c))
-    step = system.step
-
-    def time(i: int) -> float:
-        return start + (i + 1) * step if i < count else end
-
-    found: tuple[float, int] | None = None
-    for index, (sigma, kappa) in enumerate(branches):
+    functions = []
+    for sigma, kappa in branches:
 
         def g(tau: float, sigma: float = sigma, kappa: float = kappa) -> tuple[float, float]:
             value, slope, _ = _evaluate(terms, c, tau - start)
@@ -111,43 +101,70 @@ def _first_root(system: LinearSystem, r: NDArray[np.complex128], c: complex, sta
             _, slope, curvature = _evaluate(terms, c, tau - start)
             return sigma * slope, sigma * curvature
 
-        root = _branch_root(g, dg, start, time, sigma * f + kappa, sigma * df, sag)
-        if root is not None and (found is None or root < found[0]):
-            found = (root, index)
-    return found
+        functions.append((g, dg, sigma, kappa))
+    previous = (start, *_evaluate(terms, c, 0.0)[:2])
+    k = 1
+    while k <= count + 1:
+        stop = min(k + _BLOCK, count + 1)  # grid samples k .. stop - 1, then `end` if last
+        last = stop == count + 1
+        size = stop - k + 1 + last
+        times, f, df = np.empty(size), np.empty(size), np.empty(size)
+        times[0], f[0], df[0] = previous
+        times[1:stop - k + 1] = start + system.step * np.arange(k, stop)
+        phasors = c * system.phasors[k:stop]
+        f[1:stop - k + 1] = (system.table[k:stop] @ r).real + phasors.imag
+        df[1:stop - k + 1] = (system.slopes[k:stop] @ r).real + phasors.real
+        if last:
+            times[-1] = end
+            f[-1], df[-1], _ = _evaluate(terms, c, end - start)
+        found: tuple[float, int] | None = None
+        for index, (g, dg, sigma, kappa) in enumerate(functions):
+            root = _block_root(g, dg, times, sigma * f + kappa, sigma * df, sag, k == 1)
+            if root is not None and (found is None or root < found[0]):
+                found = (root, index)
+        if found is not None:
+            return found
+        previous = (times[-1], f[-1], df[-1])
+        k = stop + 1 if last else stop
+    return None
 
 
-def _branch_root(g: Scalar, dg: Scalar, start: float, time: Callable[[int], float],
-                 values: NDArray[np.float64], slopes: NDArray[np.float64],
-                 sag: float) -> float | None:
-    """`_first_root` for one function g, given its values and slopes at the sample times
-    `time(i)` and a bound `sag` on how far it can fall between two samples below the lower."""
-    hits = np.flatnonzero(values <= 0.0)
-    k = int(hits[0]) if hits.size else values.size
-    pairs = max(k - 1, 0)  # grid intervals wholly before the first sign change
-    dips = ((slopes[:pairs] < 0.0) & (slopes[1:pairs + 1] > 0.0)
-            & (np.minimum(values[:pairs], values[1:pairs + 1]) <= sag))
-    for m in np.flatnonzero(dips):
-        bottom = _refine(dg, time(m), time(m + 1), slopes[m], slopes[m + 1])
+def _block_root(g: Scalar, dg: Scalar, times: NDArray[np.float64], values: NDArray[np.float64],
+                slopes: NDArray[np.float64], sag: float, first: bool) -> float | None:
+    """The first root of g within one block of samples (times[0]: the last sample of the
+    previous block, where g > 0, or the phase start); `sag` bounds how far g can fall between
+    two samples below the lower one. A sign change between two samples is bracketed there; a
+    dip below 0 between two samples (a grazing event the values do not show) is found at the
+    local minimum of g, where its slope changes sign. In the first block the interval from the
+    phase start, where g may start at 0, is not searched for dips."""
+    if first and values[1] <= 0.0:  # g has a root at (or next to) the start: find g > 0 after it
+        right, f_right = times[1], values[1]
+        for _ in range(40):
+            left = times[0] + 0.5 * (right - times[0])
+            f_left = g(left)[0]
+            if f_left > 0.0:
+                return _refine(g, left, right, f_left, f_right)
+            right, f_right = left, f_left
+        return times[0]
+    hits = np.flatnonzero(values[1:] <= 0.0)
+    k = int(hits[0]) + 1 if hits.size else values.size
+    lowest = 1 if first else 0
+    pairs = slice(lowest, max(k - 1, lowest))  # intervals wholly before the first sign change
+    after = slice(lowest + 1, max(k, lowest + 1))
+    dips = ((slopes[pairs] < 0.0) & (slopes[after] > 0.0)
+            & (np.minimum(values[pairs], values[after]) <= sag))
+    for m in np.flatnonzero(dips) + lowest:
+        bottom = _refine(dg, times[m], times[m + 1], slopes[m], slopes[m + 1])
         low = g(bottom)[0]
         if low <= 0.0:
-            return _refine(g, time(m), bottom, values[m], low)
+            return _refine(g, times[m], bottom, values[m], low)
     if k == values.size:
         return None
-    if k > 0:
-        return _refine(g, time(k - 1), time(k), values[k - 1], values[k])
-    right, f_right = time(0), values[0]
-    for _ in range(40):  # g has a root at (or next to) the start: find where g > 0 after it
-        left = start + 0.5 * (right - start)
-        f_left = g(left)[0]
-        if f_left > 0.0:
-            return _refine(g, left, right, f_left, f_right)
-        right, f_right = left, f_left
-    return start
+    return _refine(g, times[k - 1], times[k], values[k - 1], values[k])
 
 
 def slip_stop(systems: PhaseSystems, start: float, end: float, q: NDArray[np.complex128],
-               s: int) -> float | None:
+              s: int) -> float | None:
     """First tau in (start, end] where s x_j' reaches 0, or None."""
     system, row = systems.slip, systems.n + systems.j
     c = system.harmonic[row] * complex(math.cos(start), math.sin(start))
@@ -156,7 +173,7 @@ def slip_stop(systems: PhaseSystems, start: float, end: float, q: NDArray[np.com
 
 
 def breakaway(systems: PhaseSystems, beta: float, start: float, end: float,
-               q: NDArray[np.complex128], x_stuck: float) -> float | None:
+              q: NDArray[np.complex128], x_stuck: float) -> float | None:
     """First tau in (start, end] where |lam| reaches mu beta while stuck, or None."""
     level = systems.mu * beta
     c = systems.hold_harmonic * complex(math.cos(start), math.sin(start))
