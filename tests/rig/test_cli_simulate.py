@@ -250,6 +250,13 @@ def test_regimes_map_plot_and_paper_limits(tmp_path):
     assert len(list(csv.DictReader((tmp_path / "r.csv").open()))) == 40
 
 
+def test_regimes_without_the_paper_closed_forms(tmp_path):
+    # Eqs. (14)-(16) hold for configuration 1 with a unit stuck mode only: not for m2 = 1 + delta.
+    data = ok_json(tmp_path, "simulate", "regimes", CONN1, "--rho", "0.5", "1.5", "--beta", "1")
+    assert data["paper"] is None
+    assert data["linear"]["beta_lim"] > 0
+
+
 # ----- bad input --------------------------------------------------------------------------------
 
 @pytest.fixture
