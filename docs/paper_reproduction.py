@@ -1,7 +1,7 @@
 """Regenerate every number of `docs/paper-reproduction.md` with the `rig simulate` CLI.
 
 Usage, from the repository root: `python docs/paper_reproduction.py [OUT]` (default
-`out/paper-reproduction`; about 10 minutes on 2 cores; a command whose JSON file is already in OUT
+`out/paper-reproduction`; roughly 10 minutes on 2 cores; a command whose JSON file is already in OUT
 is not run again: delete OUT to recompute). It prints each command as it runs it, writes
 the model files of the parameter studies (the presets with other nu, delta or alpha ratio, into
 OUT/variants/), and prints the document's tables, computed from the CLI's JSON files only. Peaks
