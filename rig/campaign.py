@@ -83,21 +83,23 @@ def run_seed(base_seed: int, run: PlannedRun) -> int:
     return (base_seed * 1_000_003 + zlib.crc32(run.run_id.encode())) % 2**32
 
 
-def make_backend(campaign: Campaign, run: PlannedRun) -> Backend:
-    """The backend of `campaign.rig` for `run` (a fresh plant or bus session per run)."""
+def make_backend(campaign: Campaign, run: PlannedRun) -> tuple[Backend, float]:
+    """The backend of `campaign.rig` for `run` (a fresh plant or bus session per run) and its
+    cycle period (s), known from its configuration before it is opened."""
     rig = campaign.spec.rig
     if rig.backend == "sim":
         from rig.backends.sim import SimBackend
         from sim.plant import load_plant
 
         assert rig.plant is not None
-        return SimBackend(load_plant(campaign.resolve(rig.plant)), run.scenario,
-                          run_seed(rig.seed, run))
+        plant = load_plant(campaign.resolve(rig.plant))
+        return SimBackend(plant, run.scenario, run_seed(rig.seed, run)), plant.cycle_s
     from rig.backends.ethercat import EthercatBackend
     from rig.bus_config import load_bus
 
     assert rig.bus is not None
-    return EthercatBackend(load_bus(campaign.resolve(rig.bus)))
+    bus = load_bus(campaign.resolve(rig.bus))
+    return EthercatBackend(bus), bus.cycle_s
 
 
 SinkFactory = Callable[[PlannedRun], Sequence[Sink]]
@@ -113,9 +115,8 @@ def execute_run(campaign: Campaign, folder: CampaignFolder, run: PlannedRun, *,
     profile_path = folder.feedforward_path(run)
     learning = spec.control.learning.enabled
     profile = DriveProfile.load(profile_path) if learning and profile_path.exists() else None
-    backend = make_backend(campaign, run)
-    excitation = Excitation(spec.chirp, spec.control, run.level_n, _cycle_s(backend),
-                            feedforward=profile)
+    backend, cycle_s = make_backend(campaign, run)
+    excitation = Excitation(spec.chirp, spec.control, run.level_n, cycle_s, feedforward=profile)
     path = folder.run_path(run)
     path.parent.mkdir(parents=True, exist_ok=True)
     recorder = Recorder(path, config_yaml=campaign.resolved_yaml(), metadata={
@@ -145,11 +146,6 @@ def _truth(campaign: Campaign, scenario: str) -> str:
     """The scenario's known damage state, for analysis ("true", "false", "unknown")."""
     s = next(s for s in campaign.spec.scenarios if s.name == scenario)
     return "unknown" if s.damaged is None else str(s.damaged).lower()
-
-
-def _cycle_s(backend: Backend) -> float:
-    """The backend's cycle period before it is opened (sim and EtherCAT know it from config)."""
-    return float(backend.cycle_s)  # type: ignore[attr-defined]
 
 
 # -- worker processes (virtual time, simulated rig) ------------------------------------------------

@@ -14,7 +14,7 @@ from typing import Annotated
 
 import typer
 
-from rig import cli_analyze, cli_bus, cli_simulate, cli_view
+from rig import cli_acquire, cli_analyze, cli_bus, cli_simulate, cli_view
 
 __all__ = ["app", "main"]
 
@@ -29,6 +29,7 @@ app = typer.Typer(
 app.add_typer(cli_simulate.app, name="simulate")
 app.add_typer(cli_bus.app, name="bus")
 app.command("view")(cli_view.view)
+cli_acquire.register(app)
 cli_analyze.register(app)
 
 
