@@ -62,8 +62,9 @@ class SteadyState:
     `stops_per_cycle`: velocity zeros of m_j per period (2 for continuous motion and for a
     frictionless moving m_j, 0 when stuck or without contact); `stick_phases`: stick intervals of
     positive length; `stuck_fraction`: fraction of the period stuck. `residual`: see the module.
-    Not converged: `converged` False and `harmonic` NaN. `method`: "linear" (closed form),
-    "newton" or "iteration" (marching converged on its own). `tau`, `x`, `v` (x' = dx/dtau):
+    Not converged: `converged` False, `method` "failed" and `harmonic` NaN. `method`: "linear"
+    (closed form: frictionless or fully stuck), "newton", "anderson" (accelerated iteration) or
+    "iteration" (time marching converged on its own). `tau`, `x`, `v` (x' = dx/dtau):
     the orbit sampled at `samples` points of [0, 2 pi). `section`, `state`: tau_s and z = (x, x')
     there, what a later call continues from (`guess=`).
     """
@@ -111,7 +112,11 @@ def _tau_grid(samples: int) -> NDArray[np.float64] | None:
 def _linear(chain: Chain, rho: float, beta: float, samples: int) -> SteadyState:
     """beta = 0 or no contact: the frictionless response."""
     dynamic = chain.stiffness - rho**2 * chain.mass + 1j * rho * chain.damping
-    amplitude = np.linalg.solve(dynamic, np.eye(chain.n)[chain.driven].astype(complex))
+    try:
+        amplitude = np.linalg.solve(dynamic, np.eye(chain.n)[chain.driven].astype(complex))
+    except np.linalg.LinAlgError:
+        raise ModelError(f"rho: expected a frequency ratio away from an undamped natural "
+                         f"frequency, got {rho!r}") from None
     moving = chain.contact is not None and abs(amplitude[chain.contact]) > 0
     tau = _tau_grid(samples)
     x = v = None
@@ -130,8 +135,12 @@ def _describing_guess(chain: Chain, rho: float, beta: float) -> tuple[float, NDA
     assert j is not None
     dynamic = chain.stiffness - rho**2 * chain.mass + 1j * rho * chain.damping
     eye = np.eye(chain.n)
-    frictionless = np.linalg.solve(dynamic, eye[chain.driven].astype(complex))
-    column = np.linalg.solve(dynamic, eye[j].astype(complex))
+    try:
+        frictionless = np.linalg.solve(dynamic, eye[chain.driven].astype(complex))
+        column = np.linalg.solve(dynamic, eye[j].astype(complex))
+    except np.linalg.LinAlgError:
+        raise ModelError(f"rho: expected a frequency ratio away from an undamped natural "
+                         f"frequency, got {rho!r}") from None
     g, kappa = column[j], 4.0 * beta / math.pi
     discriminant = abs(frictionless[j]) ** 2 - (kappa * g.real) ** 2
     size = kappa * g.imag + math.sqrt(discriminant) if discriminant > 0 else 0.0

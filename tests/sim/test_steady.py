@@ -224,3 +224,11 @@ def test_bad_guess_and_ungrounded_chain() -> None:
                                 contact=0)
     with pytest.raises(ModelError, match="stiffness: expected a positive definite matrix"):
         steady_state(free, 1.0, 0.5)
+
+
+@pytest.mark.parametrize("beta", [0.0, 0.3])
+def test_undamped_chain_at_its_natural_frequency_is_refused(beta: float) -> None:
+    """No damping and rho at a natural frequency: no harmonic particular solution exists."""
+    undamped = Chain.from_structure(Structure.chain([1.0], [1.0], [0.0]), driven=0, contact=0)
+    with pytest.raises(ModelError, match="rho: expected a frequency ratio away from an undamped"):
+        steady_state(undamped, 1.0, beta)
