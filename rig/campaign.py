@@ -26,7 +26,7 @@ from typing import Any
 from analysis.dataset import is_complete, read_run
 from rig.backends.base import Backend
 from rig.config import Campaign
-from rig.control import DriveProfile, control_quality
+from rig.control import DriveProfile
 from rig.excitation import Excitation
 from rig.loop import run_once
 from rig.manifest import CampaignFolder, PlannedRun, campaign_identity, plan_runs
@@ -129,16 +129,13 @@ def execute_run(campaign: Campaign, folder: CampaignFolder, run: PlannedRun, *,
     result = run_once(backend, excitation, recorder, limits=spec.limits, realtime=realtime,
                       ramp_s=spec.ramp_s, sinks=sinks(run) if sinks else ())
     seconds = time.monotonic() - t0
-    data = read_run(path)
-    band = (spec.analysis.band_hz[0], spec.chirp.f_stop_hz)
-    freq, amp, target = (data.column(c) for c in
-                         ("chirp_freq_hz", "force_amplitude_n", "target_force_n"))
-    quality = control_quality(freq, amp, target, band_hz=band)
     if result.status == "complete" and learning:
+        data = read_run(path)
         profile_path.parent.mkdir(parents=True, exist_ok=True)
-        DriveProfile.learn(freq, data.column("drive_amplitude_v"), target,
-                           previous=profile).save(profile_path)
-    return RunSummary(run.run_id, result.end_status, seconds, quality.max_abs_db, quality.rms_db,
+        DriveProfile.learn(data.column("chirp_freq_hz"), data.column("drive_amplitude_v"),
+                           data.column("target_force_n"), previous=profile).save(profile_path)
+    quality = result.control_quality_db or (float("nan"), float("nan"))
+    return RunSummary(run.run_id, result.end_status, seconds, quality[0], quality[1],
                       result.lateness.p99_s, result.bad_cycles)
 
 

@@ -1,0 +1,122 @@
+"""`rig acquire` on the simulated pantograph: runs, manifest, resume, refusal, Ctrl-C, parallel."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from analysis.dataset import read_run
+from rig.campaign import Selection, run_campaign
+from rig.config import load_campaign
+from rig.manifest import FolderError
+
+ROOT = Path(__file__).parents[2]
+
+CAMPAIGN = f"""\
+name: short
+rig: {{backend: sim, plant: {ROOT / "configs/plant/pantograph.yaml"}, seed: 2}}
+scenarios:
+  - {{name: safe, damaged: false}}
+  - {{name: bolt-removed, damaged: true}}
+reference: safe
+levels_n: [5]
+repetitions: 2
+friction_force_n: 15
+chirp: {{f_start_hz: 0, f_stop_hz: 10, duration_s: 24, fade_in_s: 3, fade_out_s: 1}}
+limits: {{max_force_n: 60, max_displacement_m: 0.05, max_drive_v: 10,
+          max_drive_slew_v_per_s: 2000}}
+ramp_s: 0.2
+"""
+
+
+def _campaign(tmp_path: Path, text: str = CAMPAIGN) -> Path:
+    path = tmp_path / "short.yaml"
+    path.write_text(text)
+    return path
+
+
+def _run(path: Path, out: Path, *, resume: bool = False, workers: int = 1,
+         selection: Selection | None = None) -> list:
+    events: list[tuple[str, object]] = []
+    summaries = run_campaign(load_campaign(path), out=out, selection=selection or Selection(),
+                             resume=resume,
+                             realtime=False, confirm=lambda _: True,
+                             report=lambda k, p: events.append((k, p)), workers=workers)
+    return summaries
+
+
+def test_runs_learn_and_resume_without_overwriting(tmp_path: Path) -> None:
+    path, out = _campaign(tmp_path), tmp_path / "out"
+    summaries = _run(path, out, selection=Selection(scenarios=["safe"]))
+    assert [s.status for s in summaries] == ["complete", "complete"]
+    run = read_run(out / "runs/safe/L1-5N/rep02.h5")
+    assert run.end_status == "complete"
+    assert run.metadata["scenario"] == "safe" and run.metadata["feedforward"]
+    assert (out / "feedforward/safe/L1-5N.json").exists()
+    assert run.column("time_s")[-1] > 24.0
+    manifest = json.loads((out / "manifest.json").read_text())
+    states = {r["run_id"]: r["state"] for r in manifest["runs"]}
+    assert states["safe/L1-5N/rep01"] == "complete" and states["bolt-removed/L1-5N/rep01"] == "todo"
+    before = (out / "runs/safe/L1-5N/rep01.h5").stat().st_mtime_ns
+    with pytest.raises(FolderError, match="--resume"):
+        _run(path, out)
+    assert _run(path, out, resume=True, selection=Selection(scenarios=["safe"])) == []
+    assert (out / "runs/safe/L1-5N/rep01.h5").stat().st_mtime_ns == before
+
+
+def test_a_folder_of_another_campaign_is_refused(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    _run(_campaign(tmp_path), out, selection=Selection(scenarios=["safe"], repetitions=1))
+    other = _campaign(tmp_path, CAMPAIGN.replace("seed: 2", "seed: 3"))
+    with pytest.raises(FolderError, match="another campaign"):
+        _run(other, out, resume=True)
+
+
+def test_parallel_workers_give_the_same_runs_as_serial(tmp_path: Path) -> None:
+    path = _campaign(tmp_path)
+    sel = Selection(repetitions=1)
+    serial = _run(path, tmp_path / "serial", selection=sel, workers=1)
+    parallel = _run(path, tmp_path / "parallel", selection=sel, workers=2)
+    assert sorted(s.run_id for s in serial) == sorted(s.run_id for s in parallel)
+    for s in serial:
+        rel = Path("runs") / f"{s.run_id}.h5"
+        a, b = read_run(tmp_path / "serial" / rel), read_run(tmp_path / "parallel" / rel)
+        assert (a.column("force_n") == b.column("force_n")).all()   # same seed, same run
+
+
+def test_ctrl_c_ramps_down_records_the_abort_and_resume_finishes(tmp_path: Path) -> None:
+    path, out = _campaign(tmp_path), tmp_path / "out"
+    cmd = [sys.executable, "-m", "rig", "acquire", str(path), "--out", str(out), "--yes",
+           "--workers", "1", "--scenario", "safe"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    first = out / "runs/safe/L1-5N/rep01.h5"
+    deadline = time.monotonic() + 60
+    while not first.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    run = read_run(first)
+    assert run.status == "aborted" and "interrupted" in run.reason
+    drive = run.column("drive_v")
+    assert drive[-1] == 0.0 and abs(drive[run.stop["ramp_start_cycle"]:]).max() <= 10.0
+    assert not (out / "runs/safe/L1-5N/rep02.h5").exists()   # no further run started
+    summaries = _run(path, out, resume=True, selection=Selection(scenarios=["safe"]))
+    assert [s.status for s in summaries] == ["complete", "complete"]
+    assert len(list((out / "aside").glob("*.h5"))) == 1      # the aborted file kept, not deleted
+
+
+def test_a_bad_campaign_file_exits_2_naming_the_key(tmp_path: Path) -> None:
+    path = _campaign(tmp_path, CAMPAIGN.replace("repetitions: 2", "repetitions: -2"))
+    proc = subprocess.run([sys.executable, "-m", "rig", "acquire", str(path), "--out",
+                           str(tmp_path / "out")], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert "short.yaml:8: repetitions: " in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "out").exists()
