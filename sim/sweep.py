@@ -26,6 +26,7 @@ from sim.steady import SteadyState, steady_state
 __all__ = ["Sweep", "rho_grid", "sweep"]
 
 _STARTS = ("continuation", "rest")
+_TASKS_PER_WORKER = 4
 
 
 @dataclass(frozen=True)
@@ -85,8 +86,9 @@ def sweep(chain: Chain, rho: ArrayLike, beta: ArrayLike, *, start: str = "contin
         raise ModelError(f"start: expected one of {', '.join(_STARTS)}, got {start!r}")
     if not (int(workers) == workers and workers >= 1):
         raise ModelError(f"workers: expected an integer >= 1, got {workers!r}")
-    pieces = 1 if chain.mu > 1.0 and start == "continuation" else \
-        max(1, math.ceil(2 * workers / beta_values.size))
+    # at least 4 tasks per worker, so that betas of unequal cost still share the workers evenly
+    pieces = 1 if (chain.mu > 1.0 and start == "continuation") or workers == 1 else \
+        max(1, math.ceil(_TASKS_PER_WORKER * workers / beta_values.size))
     bounds = np.linspace(0, rho_values.size, min(pieces, rho_values.size) + 1).astype(int)
     tasks = [(float(b), lo, hi) for b in beta_values for lo, hi in itertools.pairwise(bounds)]
     if workers == 1:
