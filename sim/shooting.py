@@ -10,9 +10,10 @@ symmetric orbit, z(tau + pi) = -z(tau), the half-period map G(z) = -z(tau_s + pi
   when it sits near an event. Quadratic where the map is smooth; it stalls where an iterate's
   stick/slip pattern changes (a grazing orbit: a slip phase whose velocity nearly touches zero,
   a stick phase whose holding force nearly reaches the static level).
-- Anderson-accelerated iteration (depth 5) of the map, the fallback: the map is Lipschitz across
-  pattern changes, and for mu = 1 a contraction, so it converges where Newton stalls, in tens of
-  evaluations instead of the hundreds of plain iteration.
+- Anderson-accelerated iteration (depth 5) of the map, the fallback: the map is continuous
+  across pattern changes and, for mu = 1, does not expand the energy of the difference of two
+  states (the friction law is monotone), so plain iteration converges, and the acceleration
+  makes that tens of evaluations instead of hundreds.
 - Plain iteration of P (time marching), which follows the physical transient: used from rest
   for mu > 1, where the orbit reached depends on the history, until its pattern repeats.
 

@@ -4,9 +4,10 @@
 with the frictionless and fully-stuck FRFs (`sim.linear`). With `start="continuation"` the rho
 grid is traversed in the given order and each point starts from the previous one; with
 `start="rest"` every point starts from rest. For mu = 1 the steady state is unique and the grid is
-split into independent pieces for the workers; for mu > 1, where the branch followed matters, each
-beta is one task, so the result never depends on `workers`. `rho_grid` builds a grid that is dense
-around the resonances and anti-resonances of the frictionless and fully-stuck systems.
+split into independent pieces for the workers (each piece starts from rest, then continues); for
+mu > 1, where the branch followed matters, each beta is one task, so the result never depends on
+`workers`. A point that does not converge is not continued from. `rho_grid` builds a grid that
+is dense around the resonances and anti-resonances of the frictionless and fully-stuck systems.
 """
 
 from __future__ import annotations
