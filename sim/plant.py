@@ -5,12 +5,12 @@ Per cycle: the DAC quantizes and saturates the drive; the structure, the exciter
 actuator mass with its own friction, stinger) and the Coulomb joints advance exactly; the load cell
 (noise, ADC resolution, range) and the encoder (counts) are read at the end of the cycle.
 
-Stick-slip is exact up to errors of order (cycle / 2^12)^2: each stick configuration of the
+Stick-slip is exact up to errors of order (cycle / 2^10)^2: each stick configuration of the
 contacts is linear, its exact ZOH step is cached (`sim.plant_dynamics`), and a cycle is checked at
 its end for an event (a sliding contact's velocity through zero, a stuck contact's holding force
 beyond its static level) or a hint of one inside it (a velocity minimum near zero, a holding force
 near its limit). Only then is the cycle redone in dyadic pieces that halve around the event down
-to cycle / 2^12, the event located inside the last piece by interpolation; the contact changes
+to cycle / 2^10, the event located inside the last piece by interpolation; the contact changes
 state there (sticks, or slides on, either way) and the cycle is finished in the new configuration.
 This assumes that no contact velocity has two extrema inside one piece: pieces are kept shorter
 than a quarter of the plant's shortest natural period.
@@ -24,6 +24,7 @@ fundamental lags the samples by half a cycle.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,23 +46,30 @@ __all__ = ["EnergyTerms", "Plant", "PlantConfig", "PlantError", "load_plant"]
 _NOISE_BLOCK = 4096
 
 
-class _GaussianStream:
-    """Seeded N(0, std^2) samples drawn in blocks (one numpy draw per cycle would cost more than
-    the cycle's step)."""
+def _gaussian(seed: np.random.SeedSequence, std: float) -> Iterator[float]:
+    """Seeded N(0, std^2) samples, drawn in blocks (one numpy draw per cycle would cost more
+    than the cycle's step); `next()` on it is cheap."""
+    rng = np.random.default_rng(seed)
+    while True:
+        yield from (std * rng.standard_normal(_NOISE_BLOCK)).tolist()
 
-    def __init__(self, seed: np.random.SeedSequence, std: float) -> None:
-        self._rng = np.random.default_rng(seed)
-        self._std = std
-        self._block: list[float] = []
-        self._i = 0
 
-    def next(self) -> float:
-        """The next sample."""
-        if self._i >= len(self._block):
-            self._block = (self._std * self._rng.standard_normal(_NOISE_BLOCK)).tolist()
-            self._i = 0
-        self._i += 1
-        return self._block[self._i - 1]
+def _hermite_root(ga: float, da: float, gb: float, db: float) -> float:
+    """The root in [0, 1] of the cubic Hermite interpolant of values ga > 0 >= gb and slopes da,
+    db (per unit interval): Newton from the secant estimate, the secant where Newton leaves."""
+    secant = ga / (ga - gb)
+    x = secant
+    for _ in range(4):
+        x2, x3 = x * x, x * x * x
+        p = ((2 * x3 - 3 * x2 + 1) * ga + (x3 - 2 * x2 + x) * da + (3 * x2 - 2 * x3) * gb
+             + (x3 - x2) * db)
+        dp = (6 * x2 - 6 * x) * (ga - gb) + (3 * x2 - 4 * x + 1) * da + (3 * x2 - 2 * x) * db
+        if dp == 0.0:
+            return secant
+        x -= p / dp
+        if not 0.0 <= x <= 1.0:
+            return secant
+    return x
 
 
 class PlantError(ValueError):
@@ -129,12 +137,16 @@ class Plant:
         s = self.config.sensors
         self._dac_range = s.dac.range_v
         self._dac_lsb = 0.0 if s.dac.bits is None else s.dac.range_v / 2 ** (s.dac.bits - 1)
+        self._dac_per_v = 1.0 / self._dac_lsb if self._dac_lsb else 0.0
         self._dac_max_code = 0 if s.dac.bits is None else 2 ** (s.dac.bits - 1) - 1
         self._force_res = s.load_cell.resolution_n
         self._force_noisy = s.load_cell.noise_n > 0
         self._ambient_noise = self.config.ambient.force_noise_n > 0
         self._force_range = s.load_cell.range_n
         self._enc_res = s.encoder.resolution_m
+        self._per_force_res = 1.0 / self._force_res if self._force_res else 0.0
+        self._per_enc_res = 1.0 / self._enc_res if self._enc_res else 0.0
+        self._i_force = 3 * self._nc  # observation index of the true force (then displacement)
 
     def reset(self) -> None:
         """Back to rest (every contact stuck, no force), time 0, the seed's sequences restarted."""
@@ -150,8 +162,8 @@ class Plant:
         for i in range(len(set(self._joint_contact)), self._nc):  # the actuator: no scatter
             self._fs[i] = self._asm.contacts[i].static_n
             self._fk[i] = self._asm.contacts[i].kinetic_n
-        self._force_noise = _GaussianStream(force_seq, self.config.sensors.load_cell.noise_n)
-        self._ambient = _GaussianStream(ambient_seq, self.config.ambient.force_noise_n)
+        self._force_noise = _gaussian(force_seq, self.config.sensors.load_cell.noise_n)
+        self._ambient = _gaussian(ambient_seq, self.config.ambient.force_noise_n)
         self._ambient_n = 0.0
         self._a = self._buffer()  # the current state
         self._b = self._buffer()  # a candidate end of a piece
@@ -160,6 +172,7 @@ class Plant:
         self._obs = [0.0] * (3 * self._nc + 2)
         self._u0 = 0.0
         self._cycles = 0
+        self._event_cycles = 0
         self._true_force = 0.0
         self._energy = [0.0, 0.0, 0.0, 0.0]  # input, viscous, friction, event
 
@@ -172,82 +185,108 @@ class Plant:
     def _config_changed(self) -> None:
         """Fetch the cached matrices of the current stick configuration."""
         self._cfg = self._disc.configuration(tuple(s == 0 for s in self._sign))
+        self._p0 = self._cfg.step(self._l0)
 
     # -- stepping ---------------------------------------------------------------------------
     def step(self, drive_v: float) -> tuple[float, float]:
         """Advance one cycle with `drive_v` (V) held; return the measured force (N) and the
         measured displacement of the driven mass (m) at the end of the cycle."""
-        u0 = self._dac(drive_v)
+        u0 = float(drive_v)
+        if not -self._dac_range <= u0 <= self._dac_range:  # also NaN
+            u0 = self._saturate(u0)
+        if self._dac_lsb:
+            u0 = min(math.floor(u0 * self._dac_per_v + 0.5), self._dac_max_code) * self._dac_lsb
         a, b = self._a, self._b
-        a[0][0] = u0
-        b[0][0] = u0
+        a[0][0] = b[0][0] = u0
         ambient = 0.0
         if self._ambient_noise:
-            ambient = self._ambient.next()
-            a[0][1] = ambient
-            b[0][1] = ambient
+            ambient = a[0][1] = b[0][1] = next(self._ambient)
         if u0 != self._u0 or ambient != self._ambient_n:
             du, dn = u0 - self._u0, ambient - self._ambient_n
+            obs = self._obs
             for r, c_drive, c_ambient in self._cfg.input_deps:
-                self._obs[r] += c_drive * du + c_ambient * dn
+                obs[r] += c_drive * du + c_ambient * dn
             self._u0 = u0
             self._ambient_n = ambient
-        cfg = self._cfg
         if self._l0 == 0:
-            np.dot(cfg.step(0), a[1], out=b[2])
+            np.dot(self._p0, a[1], out=b[2])
             obs = b[3].tolist()
             if not self._check(self._obs, obs, self.cycle_s):
                 if self._track:
-                    self._account(cfg, 0)
+                    self._account(self._cfg, 0)
                 self._a, self._b = b, a
                 self._obs = obs
             else:
                 self._advance_with_events()
+                self._event_cycles += 1
         else:
             self._advance_with_events()
+            self._event_cycles += 1
         self._cycles += 1
-        return self._measure()
+        obs = self._obs
+        force = self._true_force = obs[self._i_force]
+        if self._force_noisy:
+            force += next(self._force_noise)
+        if self._force_res:
+            force = math.floor(force * self._per_force_res + 0.5) * self._force_res
+        r = self._force_range
+        if not -r <= force <= r:
+            force = r if force > r else -r
+        x = obs[self._i_force + 1]
+        if self._enc_res:
+            x = math.floor(x * self._per_enc_res + 0.5) * self._enc_res
+        return force, x
 
     def _check(self, oa: list[float], ob: list[float], h: float) -> int:
         """0: no event at the end of a piece of length h (s) and no sign of one inside it;
         1: a sign of one inside (a velocity minimum near zero, a holding force near its limit);
         2: an event at its end. oa, ob: the observations at its start and end."""
         nc = self._nc
+        signs, static, kinetic = self._sign, self._fs, self._fk
         hint = 0
         for i in range(nc):
-            s = self._sign[i]
+            s = signs[i]
             f = ob[i]
             if s == 0:
-                fs = self._fs[i]
+                fs = static[i]
                 if f > fs or f < -fs:
                     return 2
-                if min(abs(oa[i]) + abs(oa[nc + i]) * h, abs(f) + abs(ob[nc + i]) * h) > fs:
+                if (abs(f) + abs(ob[nc + i]) * h > fs
+                        and abs(oa[i]) + abs(oa[nc + i]) * h > fs):
                     hint = 1
             else:
                 v = s * ob[2 * nc + i]
                 if v <= 0.0:
                     return 2
-                fk = self._fk[i]
+                fk = kinetic[i]
                 push_a = s * oa[i] - fk
                 push_b = s * f - fk
                 if push_a < 0.0 < push_b:  # decelerating, then accelerating: a minimum inside
                     w = h * self._inv_m[i]
-                    if max(s * oa[2 * nc + i] + push_a * w, v - push_b * w) <= 0.0:
+                    if s * oa[2 * nc + i] + push_a * w <= 0.0 and v - push_b * w <= 0.0:
                         hint = 1
         return hint
 
     def _advance_with_events(self) -> None:
-        """The cycle in dyadic pieces, halved around events down to cycle / 2^LEVELS; the current
-        state is in self._a, a candidate piece's end goes to self._b."""
+        """The cycle in dyadic pieces down to cycle / 2^LEVELS around events; the current state is
+        in self._a, a candidate piece's end goes to self._b. A piece that ends past an event is
+        halved, or, the first time, the event's tick is estimated and reached in as few pieces as
+        its binary digits (`jump`), one tick being checked there."""
         end = 1 << LEVELS
-        t = 0
-        level = max(self._l0, 1)
+        t, jump = 0, 0
+        level = self._l0
         while t < end:
             a, b, cfg = self._a, self._b, self._cfg
             np.dot(cfg.step(level), a[1], out=b[2])
             ob = b[3].tolist()
             code = self._check(self._obs, ob, self.cycle_s / (1 << level))
             if code and level < LEVELS:
+                if code == 2 and not jump:
+                    jump = self._ticks_before_event(self._obs, ob, level)
+                    if jump:
+                        level = LEVELS + 1 - jump.bit_length()
+                        continue
+                jump = 0
                 level += 1
                 continue
             if self._track:
@@ -257,9 +296,36 @@ class Plant:
             else:
                 self._a, self._b = b, a
                 self._obs = ob
-            t += 1 << (LEVELS - level)
+            size = 1 << (LEVELS - level)
+            t += size
+            if jump:
+                jump -= size
+                level = LEVELS + 1 - jump.bit_length() if jump else LEVELS
+                continue
             while level > self._l0 and t % (1 << (LEVELS - level + 1)) == 0:
                 level -= 1
+
+    def _ticks_before_event(self, oa: list[float], ob: list[float], level: int) -> int:
+        """Whole ticks (cycle / 2^LEVELS) from the start of a piece at `level` to the first event
+        inside it, estimated by the root of the cubic Hermite interpolant of each event function
+        (s v, or static level - |holding force|) from its values and rates at the two ends."""
+        nc = self._nc
+        h = self.cycle_s / (1 << level)
+        theta = 1.0
+        for i in range(nc):
+            s = self._sign[i]
+            if s:
+                ga, gb = s * oa[2 * nc + i], s * ob[2 * nc + i]
+                da = (s * oa[i] - self._fk[i]) * self._inv_m[i] * h
+                db = (s * ob[i] - self._fk[i]) * self._inv_m[i] * h
+            else:
+                fs = self._fs[i]
+                ga, gb = fs - abs(oa[i]), fs - abs(ob[i])
+                da = -math.copysign(oa[nc + i], oa[i]) * h
+                db = -math.copysign(ob[nc + i], ob[i]) * h
+            if gb <= 0.0 < ga:
+                theta = min(theta, _hermite_root(ga, da, gb, db))
+        return int(theta * (1 << (LEVELS - level)))
 
     def _event_inside(self, oa: list[float], ob: list[float]) -> None:
         """An event inside the finest piece from self._a to self._b (observations oa, ob): the
@@ -325,39 +391,28 @@ class Plant:
                 self._energy[2] += self._fk[i] * abs(float(zb[p] - za[p]))
 
     # -- converters ---------------------------------------------------------------------------
-    def _dac(self, drive_v: float) -> float:
-        """Saturate to +-range and quantize to the DAC's codes, V."""
-        v = float(drive_v)
-        if not math.isfinite(v):
+    def _saturate(self, drive_v: float) -> float:
+        """The drive clipped to the DAC's +-range, V; PlantError if it is not finite."""
+        if not math.isfinite(drive_v):
             raise PlantError(f"drive_v: expected a finite value, got {drive_v!r}")
-        r = self._dac_range
-        v = r if v > r else (-r if v < -r else v)
-        if self._dac_lsb:
-            code = math.floor(v / self._dac_lsb + 0.5)
-            code = min(code, self._dac_max_code)
-            v = code * self._dac_lsb
-        return v
-
-    def _measure(self) -> tuple[float, float]:
-        nc = self._nc
-        force = self._obs[3 * nc]
-        self._true_force = force
-        if self._force_noisy:
-            force += self._force_noise.next()
-        if self._force_res:
-            force = math.floor(force / self._force_res + 0.5) * self._force_res
-        r = self._force_range
-        force = r if force > r else (-r if force < -r else force)
-        x = self._obs[3 * nc + 1]
-        if self._enc_res:
-            x = math.floor(x / self._enc_res + 0.5) * self._enc_res
-        return force, x
+        return self._dac_range if drive_v > 0 else -self._dac_range
 
     # -- read-only true state (for tests and studies) ------------------------------------------
     @property
     def time_s(self) -> float:
         """Time since the last reset, s."""
         return self._cycles * self.cycle_s
+
+    @property
+    def event_cycles(self) -> int:
+        """Cycles since the last reset that took the event path (a contact changed state, or a
+        sign of it was checked in pieces)."""
+        return self._event_cycles
+
+    @property
+    def stick_configurations(self) -> int:
+        """Stick configurations met so far (the matrices of each are cached)."""
+        return self._disc.n_configurations
 
     @property
     def drive_v(self) -> float:

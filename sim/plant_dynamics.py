@@ -36,8 +36,8 @@ __all__ = [
 FRICTION0 = 2
 """Index in z of the first contact's friction force (after the drive and the ambient force)."""
 
-LEVELS = 12
-"""Finest dyadic level: events are located to cycle / 2^12 (0.24 us at 1 ms)."""
+LEVELS = 10
+"""Finest dyadic level: events are located to cycle / 2^10 (1 us at 1 ms), then inside it."""
 
 Matrix = NDArray[np.float64]
 
