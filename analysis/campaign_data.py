@@ -28,7 +28,6 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import h5py
 import numpy as np
 import yaml
 
@@ -192,8 +191,6 @@ def read_record(path: Path, settings: RunSettings, base: Path | None = None) -> 
     shown = path.relative_to(base) if base is not None and path.is_relative_to(base) else path
     try:
         run = read_run(path)
-        if run.status != "incomplete":
-            _check_not_truncated(path)
     except (RunFileError, OSError, KeyError, ValueError) as exc:
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         return RunRecord(path=shown, run_id=str(shown), reason=f"unreadable run file: {first}")
@@ -222,16 +219,6 @@ def read_record(path: Path, settings: RunSettings, base: Path | None = None) -> 
     if reason is not None:
         return record.leave_out(reason)
     return _with_frf(record, run, config, settings)
-
-
-def _check_not_truncated(path: Path) -> None:
-    """Raise OSError for a file shorter than HDF5's end of allocation.
-
-    SWMR readers (`read_run`) skip HDF5's truncation check, and the missing chunks then read as
-    zeros; a run that ended has a closed file, which opens normally, with the check.
-    """
-    with h5py.File(path, "r"):
-        pass
 
 
 def _header_problem(record: RunRecord, settings: RunSettings) -> str | None:

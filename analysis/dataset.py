@@ -94,11 +94,27 @@ def _attrs(obj: h5py.Group | h5py.Dataset) -> dict[str, Any]:
 
 
 def _open(path: Path) -> h5py.File:
-    """Open a run file read-only in SWMR mode and check its format and version."""
+    """Open a run file read-only and check its format and version.
+
+    A closed file opens normally, with HDF5's truncation check (a SWMR reader skips it, and the
+    missing chunks of a truncated file would read as zeros). A file whose SWMR writer has not closed
+    it (still writing, or killed) refuses that and is opened in SWMR read mode. A file shorter than
+    HDF5 expects is refused if it says it is complete.
+    """
+    truncated = ""
     try:
-        f = h5py.File(path, "r", swmr=True)
+        f = h5py.File(path, "r")
     except (OSError, ValueError) as exc:
-        raise RunFileError(f"{path}: cannot open as HDF5: {exc}") from None
+        truncated = str(exc) if "truncated" in str(exc) else ""
+        try:
+            f = h5py.File(path, "r", swmr=True)
+        except (OSError, ValueError) as exc2:
+            raise RunFileError(f"{path}: cannot open as HDF5: {exc2}") from None
+    if truncated and "stop" in f and _attrs(f["stop"]).get("status") == "complete":
+        # a complete run's file is never short: it was cut after the fact (a disk-full abort
+        # is short too, but its recorder trimmed `samples` to the rows that reached the disk)
+        f.close()
+        raise RunFileError(f"{path}: truncated file: {truncated}")
     fmt, version = _plain(f.attrs.get("format")), _plain(f.attrs.get("format_version"))
     if fmt != FORMAT:
         f.close()
