@@ -69,8 +69,8 @@ class LearningConfig(StrictModel):
     """How a drive profile is learned from a run (see `DriveProfile.learn`)."""
 
     enabled: bool = True
-    resolution_hz: Annotated[float, Field(gt=0, le=0.5, allow_inf_nan=False)] = 0.01
-    smoothing_hz: NonNegative = 0.03      # width of the zero-phase moving average over frequency
+    resolution_hz: Annotated[float, Field(gt=0, le=0.5, allow_inf_nan=False)] = 0.005
+    smoothing_hz: NonNegative = 0.01      # width of the zero-phase moving average over frequency
     gain: Annotated[float, Field(ge=0, le=1.5, allow_inf_nan=False)] = 1.0  # ILC gain on the error
     memory: Annotated[int, Field(ge=1)] = 1  # runs averaged into the profile (1: the newest only)
 

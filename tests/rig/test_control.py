@@ -167,7 +167,7 @@ def test_learn_recovers_the_inverse_gain_from_drive_and_achieved_force() -> None
     miss = 10 ** (0.05 * np.sin(2 * np.pi * f / 0.7))           # up to 1 dB error
     drive = target * _inverse_gain(f) * miss
     force = target * miss                                        # force = drive / inverse gain
-    settings = LearningConfig(smoothing_hz=0.0)
+    settings = LearningConfig(resolution_hz=0.01, smoothing_hz=0.0)
     p = DriveProfile.learn(f, drive, target, force_amplitude_n=force, settings=settings)
     grid = p.freq_hz
     assert grid[0] == pytest.approx(0.12, abs=1e-9) and grid[-1] == pytest.approx(10.0)
@@ -193,7 +193,8 @@ def test_learn_smoothing_is_zero_phase_and_memory_averages_runs() -> None:
     assert second.v_per_n(7.0) == pytest.approx(0.2 * math.sqrt(2), rel=1e-9)
     assert second.v_per_n(3.0) == pytest.approx(0.2, rel=1e-9)
     # memory 1 (default): the newest run only; the smoothed step is symmetric about 5 Hz
-    third = DriveProfile.learn(f, drive2, target, first)
+    third = DriveProfile.learn(f, drive2, target, first,
+                               settings=LearningConfig(resolution_hz=0.01, smoothing_hz=0.03))
     assert third.v_per_n(7.0) == pytest.approx(0.4, rel=1e-9)
     assert third.v_per_n(5.0) == pytest.approx(math.sqrt(0.2 * 0.4), rel=2e-3)
     assert third.v_per_n(4.99) * third.v_per_n(5.01) == pytest.approx(0.2 * 0.4, rel=5e-3)

@@ -367,4 +367,5 @@ def test_learn_profile_from_recorded_rows_recovers_the_inverse_gain() -> None:
     profile = learn_profile(f, ph, q, u, t)
     grid = np.arange(1.0, 9.9, 0.01)       # (below: the correction's first jump, at 0.6 Hz)
     learned = np.array([profile.v_per_n(x) for x in grid])
-    np.testing.assert_allclose(learned, [1 / gain(x) for x in grid], rtol=0.01)
+    # (1.5 %: at 0.17 Hz/s the centred window averages the gain over 0.055 Hz of the drop-out)
+    np.testing.assert_allclose(learned, [1 / gain(x) for x in grid], rtol=0.015)
