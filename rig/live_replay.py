@@ -1,5 +1,6 @@
-"""Replay of recorded runs into the live view: the same `rig.live.LiveView`, fed from HDF5 files
-instead of the ring buffer, so a replay has the layout, entity paths and values of the live run.
+"""Replay of recorded runs into the live view: the live view's `rig.live_stream.Streamer`, fed from
+HDF5 files instead of the ring buffer, so a replay has the layout, entity paths and values of the
+live run.
 
     replay(run_files("out/demo"), target)   # every run of a campaign folder, in acquisition order
 """
@@ -14,7 +15,8 @@ import yaml
 
 from analysis.dataset import Run, read_run
 from rig.excitation import ChirpConfig
-from rig.live import LiveTarget, LiveView, RunLabel
+from rig.live import LiveTarget, RunLabel
+from rig.live_stream import Streamer
 
 __all__ = ["ReplayError", "label_of", "replay", "run_files"]
 
@@ -62,7 +64,7 @@ def replay(paths: Sequence[Path], target: LiveTarget) -> int:
     rows = 0
     for path in paths:
         run = read_run(path)
-        view = LiveView(target, label_of(run))
+        view = Streamer(target, label_of(run))
         view.open(run.cycle_s, f"replay of {path} ({run.start.get('backend_kind', '?')} "
                                f"backend, {run.start.get('start_time_utc', '?')})")
         columns = [run.columns.index(c) for c in _loop_columns()]

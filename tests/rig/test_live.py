@@ -20,6 +20,7 @@ from rig.live import LiveTarget, LiveView, LiveViewFactory, RunLabel
 from rig.live_blueprint import ENTITIES, entity_path
 from rig.live_frf import LiveFrf, LiveFrfError
 from rig.live_hub import HubError, HubOptions, LiveHub, free_port
+from rig.live_stream import Streamer
 from rig.loop import Limits, run_once
 from rig.manifest import PlannedRun
 from rig.recorder import Recorder
@@ -140,7 +141,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Live
 def test_the_rrd_holds_every_documented_entity_of_the_run(recorded) -> None:
     _, rrd, view = recorded
     found = read_rrd(rrd)
-    assert view.missed == 0 and not view.muted
+    assert (view.missed, view.rows, view.muted) == (0, len(read_run(recorded[0]).samples), False)
     missing = [k for k in ENTITIES if entity_path(k, "safe/L1-1N/rep01") not in found]
     assert missing == []
     assert RrdReader(rrd).blueprints(), "the layout is sent with the recording"
@@ -187,7 +188,7 @@ def test_the_rrd_events_and_frfs(recorded) -> None:
 
 def test_a_hub_that_is_gone_mutes_the_view_instead_of_buffering() -> None:
     target = LiveTarget(f"rerun+http://127.0.0.1:{free_port()}/proxy", "nobody-listens")
-    view = LiveView(target, RunLabel("safe/L1-1N/rep01"))
+    view = Streamer(target, RunLabel("safe/L1-1N/rep01"))
     view.open(1e-3, "no hub")
     assert view.muted
     rows = np.zeros((100, len(CHANNELS)))
@@ -202,7 +203,7 @@ def test_rows_the_lossy_reader_missed_are_counted_and_said(tmp_path: Path) -> No
     with LiveHub(HubOptions(rrd=rrd, port=free_port())) as hub:
         target = hub.start("gap")
         assert target is not None
-        view = LiveView(target, RunLabel("r"))
+        view = Streamer(target, RunLabel("r"))
         view.open(1e-3, "gap")
         rows = np.zeros((300, len(CHANNELS)))
         rows[:, COLUMN["time_s"]] = np.arange(300) * 1e-3
