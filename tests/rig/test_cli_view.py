@@ -3,6 +3,10 @@ equal to the run files', and bad input refused with exit code 2."""
 
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
+import time
 from collections import Counter
 from pathlib import Path
 
@@ -107,3 +111,34 @@ def test_bad_input_exits_2(campaign: Path, tmp_path: Path, monkeypatch: pytest.M
     result = CliRunner().invoke(app, [fill.get(a, a) for a in args])
     assert result.exit_code == 2, result.output
     assert match in result.output
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("Xvfb") is None, reason="no Xvfb (apt-get install xvfb "
+                    "mesa-vulkan-drivers) to render a headless viewer")
+def test_a_headless_viewer_renders_the_layout_without_errors(campaign: Path,
+                                                             tmp_path: Path) -> None:
+    from rig.live_hub import rerun_binary
+
+    rrd, png = tmp_path / "shot.rrd", tmp_path / "shot.png"
+    result = CliRunner().invoke(app, ["view", str(campaign), "--rrd", str(rrd), "--port",
+                                      str(_free_port())])
+    assert result.exit_code == 0, result.output
+    display = f":{100 + os.getpid() % 800}"
+    xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "1920x1200x24"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(1.0)
+        shot = subprocess.run([rerun_binary(), str(rrd), "--screenshot-to", str(png),
+                               "--window-size", "1600x1000"], capture_output=True, text=True,
+                              timeout=120, env=dict(os.environ, DISPLAY=display,
+                                                    RERUN_ANALYTICS="false"))
+    finally:
+        xvfb.terminate()
+        xvfb.wait()
+    assert shot.returncode == 0, shot.stderr[-2000:]
+    assert png.stat().st_size > 100_000
+    errors = [line for line in shot.stderr.splitlines()
+              if "ERROR" in line or ("error" in line and "XDG_RUNTIME_DIR" not in line
+                                     and "XSETTINGS" not in line)]
+    assert errors == []
