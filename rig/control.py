@@ -73,6 +73,7 @@ class LearningConfig(StrictModel):
     smoothing_hz: NonNegative = 0.01      # width of the zero-phase moving average over frequency
     gain: Annotated[float, Field(ge=0, le=1.5, allow_inf_nan=False)] = 1.0  # ILC gain on the error
     memory: Annotated[int, Field(ge=1)] = 1  # runs averaged into the profile (1: the newest only)
+    max_step_db: Positive = 6.0           # largest change per run from the drive applied, dB
 
 
 class ControlConfig(StrictModel):
@@ -249,7 +250,10 @@ class DriveProfile:
 
         Per sample, in the log domain: `log P = log(U / target) + gain * log(target / A)`, so with
         `gain = 1` the drive per N of force achieved (`U / A`) and with `force_amplitude_n=None` the
-        drive per N of target the run needed (the feedback's result). `A` must be a zero-lag
+        drive per N of target the run needed (the feedback's result). The second term is clipped to
+        +-`max_step_db`: where the actuator's friction held the force near zero (a dead zone at
+        low frequency) `U / A` is no inverse gain, and one run never moves the profile more than
+        that from the drive it applied. `A` must be a zero-lag
         estimate of the force amplitude (`rig.excitation.tracked_amplitude(..., centered=True)`
         on the recorded force and phase), not the causal one the loop records, which lags half a
         window. Samples where the target is below half its maximum (the fades) are left out. The
@@ -270,7 +274,9 @@ class DriveProfile:
         if force_amplitude_n is not None:
             a = arrays["force_amplitude_n"]
             keep &= (a > 0) & np.isfinite(a)
-            log_p = log_p + s.gain * np.log(np.where(keep, t, 1.0) / np.where(keep, a, 1.0))
+            step = s.gain * np.log(np.where(keep, t, 1.0) / np.where(keep, a, 1.0))
+            limit = s.max_step_db * _NEPER_PER_DB
+            log_p = log_p + np.clip(step, -limit, limit)
         if np.count_nonzero(keep) < 2:
             raise ControlError("drive_amplitude_v: expected at least 2 samples with drive > 0 at "
                                f"full target, got {np.count_nonzero(keep)}")

@@ -36,6 +36,7 @@ CYCLE_S = 1e-3
     ("learning:\n  gain: 2\n", r"<c>:2: learning.gain: Input should be less than or equal to 1.5"),
     ("learning:\n  memory: 0\n", r"<c>:2: learning.memory: Input should be greater than or equal"),
     ("learning:\n  resolution: 0.01\n", r"<c>:2: learning.resolution: unknown key"),
+    ("learning:\n  max_step_db: 0\n", r"<c>:2: learning.max_step_db: Input should be greater"),
     ("drive_limit: 5\n", r"<c>:1: drive_limit: unknown key"),
     ("quality_band_hz: [5, 2]\n", r"<c>:1: quality_band_hz: expected \[low, high\] with low <"),
 ])
@@ -177,6 +178,19 @@ def test_learn_recovers_the_inverse_gain_from_drive_and_achieved_force() -> None
     # (the first bin holds only its upper half: the full target starts at 0.125 Hz)
     np.testing.assert_allclose(applied.values_v_per_n[1:], (_inverse_gain(grid) * 10 ** (
         0.05 * np.sin(2 * np.pi * grid / 0.7)))[1:], rtol=2e-3)
+
+
+def test_learn_step_is_bounded_where_the_force_stayed_near_zero() -> None:
+    """A dead zone: below 1 Hz the actuator's friction held the force at 1 % of the target.
+    U / A would ask 100x the drive; the profile moves by max_step_db (6 dB) only."""
+    f = np.linspace(0.2, 10, 100_001)
+    target = np.full_like(f, 1.0)
+    drive = np.full_like(f, 0.2)
+    force = np.where(f < 1.0, 0.01, 1.0)
+    p = DriveProfile.learn(f, drive, target, force_amplitude_n=force,
+                           settings=LearningConfig(smoothing_hz=0.0))
+    assert p.v_per_n(0.5) == pytest.approx(0.2 * 10 ** (6 / 20), rel=1e-9)
+    assert p.v_per_n(5.0) == pytest.approx(0.2, rel=1e-9)
 
 
 def test_learn_smoothing_is_zero_phase_and_memory_averages_runs() -> None:
