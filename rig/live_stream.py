@@ -218,8 +218,8 @@ class Streamer:
             return
         fraction = min(t[-1] / sweep, 1.0)
         self._send("progress", _durations(t[-1:]), rr.Scalars.columns(scalars=[fraction]))
-        if fraction * 10 >= self._next_decile:
-            self._next_decile = math.floor(fraction * 10) + 1
+        if fraction * 10 + 1e-9 >= self._next_decile:
+            self._next_decile = math.floor(fraction * 10 + 1e-9) + 1
             self._event(t[-1], f"progress {100 * fraction:.0f} % (chirp at "
                                f"{rows[-1, _FREQ]:.2f} Hz, force amplitude "
                                f"{rows[-1, _AMP]:.3g} N of {rows[-1, _TARGET]:.3g} N)", "INFO")
