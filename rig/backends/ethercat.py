@@ -41,6 +41,9 @@ _PROBE_TIMEOUT_US = 2000
 _RECHECK_BAD = 5  # while bad cycles go on, read the states again every this many cycles
 
 
+_IDENTITY_ATTEMPTS = 3
+"""Bus reads at bring-up before an unreadable slave name counts as a mismatch."""
+
 class BusMismatch(BackendError):
     """The bus is not the configured one; `problems` has one line per differing slave."""
 
@@ -140,8 +143,13 @@ class EthercatBackend:
         import pysoem
 
         cfg = self.config
-        n = master.config_init()
-        found = _found(master) if n > 0 else []
+        for _ in range(_IDENTITY_ATTEMPTS):
+            # SOEM reads each slave's name from its EEPROM with a short timeout; on a loaded
+            # link a read can time out and leave the name empty: read the bus again then
+            n = master.config_init()
+            found = _found(master) if n > 0 else []
+            if all(f.name for f in found):
+                break
         problems = compare_slaves(cfg.slaves, found)
         if problems:
             raise BusMismatch(self.interface, problems)
