@@ -84,6 +84,7 @@ class ControlConfig(StrictModel):
     initial_drive_v_per_n: Positive = 0.1     # drive per N of target without a profile, V/N
     correction_time_windows: NonNegative = 0.0  # time constant of the correction, in windows
     correction_time_windows_learned: NonNegative = 4.0  # the same with a feedforward profile
+    correction_time_s: NonNegative = 0.0        # added to either, s
     max_correction_db_per_s: Positive = 40.0
     drive_limit_v: Positive = 10.0            # the controller never asks for more amplitude, V
     quality_band_hz: tuple[NonNegative, NonNegative] = (1.0, 10.0)  # where quality is measured
@@ -105,8 +106,9 @@ class ForceController:
     the reference for the next `update`.
     """
 
-    __slots__ = ("_constant_v_per_n", "_limit_v", "_lookup", "_max_step", "_tau_windows", "config",
-                 "cycle_s", "drive_amplitude_v", "feedforward", "log_correction", "normalized_n")
+    __slots__ = ("_constant_v_per_n", "_limit_v", "_lookup", "_max_step", "_tau_s", "_tau_windows",
+                 "config", "cycle_s", "drive_amplitude_v", "feedforward", "log_correction",
+                 "normalized_n")
 
     def __init__(self, config: ControlConfig, cycle_s: float,
                  feedforward: DriveProfile | None = None) -> None:
@@ -121,6 +123,7 @@ class ForceController:
         self._max_step = config.max_correction_db_per_s * _NEPER_PER_DB * cycle_s
         self._tau_windows = (config.correction_time_windows if feedforward is None
                              else config.correction_time_windows_learned)
+        self._tau_s = config.correction_time_s
         self.reset()
 
     def reset(self) -> None:
@@ -144,7 +147,7 @@ class ForceController:
         log_c = self.log_correction
         if valid and amplitude_n > 0.0 and reference_n > 0.0:
             error = _log(reference_n / amplitude_n) - log_c
-            tau = self._tau_windows * window_s
+            tau = self._tau_windows * window_s + self._tau_s
             if tau > 0.0:
                 error *= self.cycle_s / (tau + self.cycle_s)
             limit = self._max_step

@@ -275,6 +275,12 @@ def test_controller_smoothing_time_constant() -> None:
     for _ in range(1000):
         ctrl.update(1.0, 1.0, True, 0.5, 1.0, 0.5)              # c_goal = 2
     assert ctrl.log_correction == pytest.approx(math.log(2) * (1 - math.exp(-1)), rel=2e-3)
+    # the same in seconds (added to the windows' part)
+    secs = ForceController(ControlConfig(correction_time_s=1.0, max_correction_db_per_s=1000.0),
+                           CYCLE_S)
+    for _ in range(1000):
+        secs.update(1.0, 1.0, True, 0.5, 1.0, 0.5)
+    assert secs.log_correction == pytest.approx(math.log(2) * (1 - math.exp(-1)), rel=2e-3)
 
 
 def test_controller_rejects_bad_cycle() -> None:
