@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sim import linear
-from sim.model import Chain
+from sim.model import Chain, ModelError
 from sim.sweep import rho_grid
 
 __all__ = [
@@ -86,15 +86,10 @@ def _check_span(span: Span, name: str, lowest: float) -> None:
 
 
 def _explicit(values: Sequence[float], name: str, lowest: float, strict: bool) -> NDArray:
-    grid = np.asarray(values, dtype=float)
-    if grid.ndim != 1 or grid.size == 0:
-        raise StudyInputError(f"{name}: expected at least one value, got {list(values)}")
-    bad = ~np.isfinite(grid) | ((grid <= lowest) if strict else (grid < lowest))
-    if bad.any():
-        relation = ">" if strict else ">="
-        raise StudyInputError(f"{name}: expected finite values {relation} {lowest:g}, "
-                              f"got {grid[bad].tolist()}")
-    return np.unique(grid)
+    try:
+        return np.unique(linear.checked_grid(values, name, lowest, strict=strict))
+    except ModelError as exc:
+        raise StudyInputError(str(exc)) from None
 
 
 def rho_values(rho: Grid, chains: Sequence[Chain], *, refine: bool = True,

@@ -98,16 +98,24 @@ def modes(chain: Chain) -> Modes:
     return Modes(frequencies, damping_ratios, shapes)
 
 
+def checked_grid(values: ArrayLike, name: str, lowest: float = 0.0, *,
+                 strict: bool = False) -> NDArray[np.float64]:
+    """`values` as a non-empty 1-D array of finite values >= `lowest` (> if `strict`);
+    `ModelError` names `name` otherwise. The one grid check of `sim` and the studies."""
+    grid = np.atleast_1d(np.asarray(values, dtype=float))
+    if grid.ndim != 1 or grid.size == 0:
+        raise ModelError(f"{name}: expected a non-empty 1-D grid, got shape {grid.shape}")
+    bad = ~np.isfinite(grid) | ((grid <= lowest) if strict else (grid < lowest))
+    if bad.any():
+        relation = ">" if strict else ">="
+        raise ModelError(f"{name}: expected finite values {relation} {lowest:g}, "
+                         f"got {float(grid[bad][0])!r}")
+    return grid
+
+
 def rho_grid(rho: ArrayLike) -> NDArray[np.float64]:
     """`rho` as a 1-D array of finite values >= 0; `ModelError` names `rho` otherwise."""
-    grid = np.atleast_1d(np.asarray(rho, dtype=float))
-    if grid.ndim != 1 or grid.size == 0:
-        raise ModelError(f"rho: expected a non-empty 1-D grid of frequency ratios, "
-                         f"got shape {grid.shape}")
-    bad = ~np.isfinite(grid) | (grid < 0)
-    if bad.any():
-        raise ModelError(f"rho: expected finite values >= 0, got {float(grid[bad][0])!r}")
-    return grid
+    return checked_grid(rho, "rho")
 
 
 def _dynamic_stiffness(chain: Chain, rho: NDArray[np.float64]) -> NDArray[np.complex128]:

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from sim.linear import frf, modes, stuck_frf
+from sim.linear import checked_grid, frf, modes, stuck_frf
 from sim.model import Chain, ModelError
 from sim.steady import SteadyState, steady_state
 
@@ -52,18 +52,6 @@ class Sweep:
     stops_per_cycle: NDArray[np.int_]
 
 
-def _grid(values: ArrayLike, name: str, lowest: float, strict: bool) -> NDArray[np.float64]:
-    grid = np.atleast_1d(np.asarray(values, dtype=float))
-    if grid.ndim != 1 or grid.size == 0:
-        raise ModelError(f"{name}: expected a non-empty 1-D list, got shape {grid.shape}")
-    bad = ~np.isfinite(grid) | ((grid <= lowest) if strict else (grid < lowest))
-    if bad.any():
-        relation = ">" if strict else ">="
-        raise ModelError(f"{name}: expected finite values {relation} {lowest:g}, "
-                         f"got {grid[bad][0]!r}")
-    return grid
-
-
 def _solve_piece(chain: Chain, rho: NDArray[np.float64], beta: float, start: str
                  ) -> list[SteadyState]:
     """One task: the points of one beta over a piece of the rho grid (continuing from the last
@@ -81,8 +69,8 @@ def _solve_piece(chain: Chain, rho: NDArray[np.float64], beta: float, start: str
 def sweep(chain: Chain, rho: ArrayLike, beta: ArrayLike, *, start: str = "continuation",
           workers: int = 2) -> Sweep:
     """Steady states at every (beta, rho), on `workers` processes (1: in this process)."""
-    rho_values = _grid(rho, "rho", 0.0, strict=True)
-    beta_values = _grid(beta, "beta", 0.0, strict=False)
+    rho_values = checked_grid(rho, "rho", 0.0, strict=True)
+    beta_values = checked_grid(beta, "beta", 0.0, strict=False)
     if start not in _STARTS:
         raise ModelError(f"start: expected one of {', '.join(_STARTS)}, got {start!r}")
     if not (int(workers) == workers and workers >= 1):

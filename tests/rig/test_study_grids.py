@@ -62,9 +62,9 @@ def test_rho_values():
 
 
 @pytest.mark.parametrize(("rho", "match"), [
-    ([], r"rho: expected at least one value, got \[\]"),
-    ([0.5, 0.0], r"rho: expected finite values > 0, got \[0.0\]"),
-    ([np.inf], r"rho: expected finite values > 0, got \[inf\]"),
+    ([], r"rho: expected a non-empty 1-D grid, got shape \(0,\)"),
+    ([0.5, 0.0], r"rho: expected finite values > 0, got 0.0"),
+    ([np.inf], r"rho: expected finite values > 0, got inf"),
     (Span(-1.0, 2.0, 5), r"rho: expected START > 0, got -1"),
     (Span(1.0, 1.0, 5), r"rho: expected STOP > START = 1, got 1"),
     (Span(1.0, 2.0, 1), r"rho: expected N >= 2 points, got 1"),

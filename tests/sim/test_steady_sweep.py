@@ -81,10 +81,10 @@ def test_refined_grid_is_dense_at_resonances() -> None:
 
 
 @pytest.mark.parametrize(("rho", "beta", "kwargs", "message"), [
-    ([], [1.0], {}, "rho: expected a non-empty 1-D list"),
+    ([], [1.0], {}, "rho: expected a non-empty 1-D grid"),
     ([0.0, 1.0], [1.0], {}, "rho: expected finite values > 0"),
     ([np.nan], [1.0], {}, "rho: expected finite values > 0"),
-    ([1.0], [], {}, "beta: expected a non-empty 1-D list"),
+    ([1.0], [], {}, "beta: expected a non-empty 1-D grid"),
     ([1.0], [-0.5], {}, "beta: expected finite values >= 0"),
     ([1.0], [1.0], {"start": "middle"}, "start: expected one of continuation, rest"),
     ([1.0], [1.0], {"workers": 0}, "workers: expected an integer >= 1"),
