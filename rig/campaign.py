@@ -99,7 +99,7 @@ def make_backend(campaign: Campaign, run: PlannedRun) -> tuple[Backend, float]:
 
     assert rig.bus is not None
     bus = load_bus(campaign.resolve(rig.bus))
-    return EthercatBackend(bus), bus.cycle_s
+    return EthercatBackend(bus, interface=rig.interface), bus.cycle_s
 
 
 SinkFactory = Callable[[PlannedRun], Sequence[Sink]]
@@ -215,6 +215,8 @@ def _run_serial(campaign: Campaign, folder: CampaignFolder, todo: list[PlannedRu
             spec = next(s for s in campaign.spec.scenarios if s.name == run.scenario)
             if not confirm(spec.instruction or f"Set the structure up for '{run.scenario}'."):
                 break
+        if summaries and not simulated:
+            time.sleep(campaign.spec.settle_s)   # the structure comes to rest between runs
         scenario = run.scenario
         report("start", run.run_id)
         summary = execute_run(campaign, folder, run, realtime=realtime, sinks=sinks)
