@@ -31,6 +31,7 @@ class RigSection(StrictModel):
     plant: str | None = None        # sim: plant YAML, relative to the campaign file
     seed: Annotated[int, Field(ge=0)] = 0   # sim: base seed; each run derives its own from it
     bus: str | None = None          # ethercat: rig YAML (configs/rig/*.yaml)
+    interface: str | None = None    # ethercat: the master's interface, instead of the bus file's
 
     @model_validator(mode="after")
     def _backend_needs(self) -> RigSection:
@@ -38,6 +39,9 @@ class RigSection(StrictModel):
             raise KeyProblems([(("plant",), "the sim backend needs a plant file", None)])
         if self.backend == "ethercat" and self.bus is None:
             raise KeyProblems([(("bus",), "the ethercat backend needs a bus file", None)])
+        if self.backend == "sim" and self.interface is not None:
+            raise KeyProblems([(("interface",), "only the ethercat backend has an interface",
+                                self.interface)])
         return self
 
 

@@ -37,7 +37,7 @@ from typing import Annotated, Protocol, runtime_checkable
 
 from pydantic import Field
 
-from rig.backends.base import Backend
+from rig.backends.base import Backend, CountsBus
 from rig.channels import CHANNELS, COLUMN
 from rig.ring import RingBuffer
 from rig.sinks import RunResult, Sink, SinkThread, StartRecord, describe_error
@@ -352,7 +352,8 @@ def _sigint_stops(request: _StopRequest) -> Iterator[None]:
 
 def _result(loop: _Loop, request: _StopRequest, ring: RingBuffer,
             threads: list[SinkThread]) -> RunResult:
-    """The run's result from the loop's counts; a stimulus that reports control quality is asked."""
+    """The run's result from the loop's counts; a stimulus that reports control quality is asked,
+    a backend that counts its bus (`CountsBus`) gives a copy of its counts, read after close."""
     quality = None
     if isinstance(loop.stimulus, ReportsControlQuality):
         try:
@@ -366,7 +367,8 @@ def _result(loop: _Loop, request: _StopRequest, ring: RingBuffer,
         max_consecutive_bad_cycles=loop.max_consecutive_bad, rows_dropped=ring.dropped,
         lateness=loop.histogram.summary(), thread=loop.thread, end_time_unix_s=time.time(),
         control_quality_db=quality,
-        sink_errors={t.sink.name: t.error for t in threads if t.error is not None})
+        sink_errors={t.sink.name: t.error for t in threads if t.error is not None},
+        bus=replace(loop.backend.stats) if isinstance(loop.backend, CountsBus) else None)
 
 
 def _end_sinks(sinks: list[Sink], result: RunResult) -> RunResult:

@@ -13,8 +13,8 @@
 - `consume(rows)` (the sink thread): appends a block to `samples`; `flush()` about twice a second.
   What was flushed survives a SIGKILL of the process; readers open the file with `swmr=True`.
 - `end(result)`: writes the stop record (status, reason, end time, counts, lateness summary, control
-  quality), flushes and closes. After a failed write it first shrinks `samples` to the rows of the
-  last good flush, so that the file holds only rows known to be on disk.
+  quality, the bus's counts), flushes and closes. After a failed write it first shrinks `samples`
+  to the rows of the last good flush, so that the file holds only rows known to be on disk.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ import os
 import platform
 import re
 from collections.abc import Mapping
+from dataclasses import astuple, fields
 from datetime import UTC, datetime
 from importlib.metadata import version as package_version
 from pathlib import Path
@@ -32,6 +33,7 @@ from typing import TYPE_CHECKING
 import h5py
 import numpy as np
 
+from rig.backends.base import BusStats
 from rig.channels import CHANNELS, Channel
 
 if TYPE_CHECKING:
@@ -70,6 +72,8 @@ _STOP: dict[str, tuple[str, object]] = {
     "loop_cpu": ("i8", -1),
     "loop_thread_notes": ("S512", ""),
     "sink_errors": ("S1024", ""),
+    # the bus's counts (`rig.backends.base.BusStats`); -1 for a backend without a bus
+    **{f"bus_{f.name}": ("i8", -1) for f in fields(BusStats)},
 }
 
 
@@ -241,6 +245,8 @@ class Recorder:
             "loop_thread_notes": thread.notes,
             "sink_errors": "; ".join(f"{k}: {v}" for k, v in result.sink_errors.items()),
         }
+        bus = astuple(result.bus) if result.bus is not None else (-1,) * len(fields(BusStats))
+        values.update({f"bus_{f.name}": n for f, n in zip(fields(BusStats), bus, strict=True)})
         for name, value in values.items():
             dtype = _STOP[name][0]
             data = _fixed(str(value), dtype) if dtype.startswith("S") else value

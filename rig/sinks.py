@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Literal, Protocol
 
 import numpy as np
 
-from rig.backends.base import BackendInfo
+from rig.backends.base import BackendInfo, BusStats
 from rig.channels import CHANNELS, Channel
 from rig.ring import RingReader
 from rig.timing import SINK_PRIORITY, LatenessSummary, ThreadSetup, other_cpus, realtime_thread
@@ -66,6 +66,7 @@ class RunResult:
     end_time_unix_s: float
     control_quality_db: tuple[float, float] | None = None
     sink_errors: dict[str, str] = field(default_factory=dict)  # sink name -> its failure
+    bus: BusStats | None = None      # the bus's counts after close (a backend on a bus), else None
 
     @property
     def end_status(self) -> str:

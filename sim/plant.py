@@ -23,6 +23,7 @@ fundamental lags the samples by half a cycle.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -186,6 +187,15 @@ class Plant:
         """Fetch the cached matrices of the current stick configuration."""
         self._cfg = self._disc.configuration(tuple(s == 0 for s in self._sign))
         self._p0 = self._cfg.step(self._l0)
+
+    def prepare(self) -> None:
+        """Build the cached matrices of every stick configuration and piece length now, so that
+        no cycle pays for a cache miss (several ms each): for a plant stepped in real time (the
+        emulated EtherCAT segment). Changes no state: the run is the same with or without it."""
+        for stuck in itertools.product((True, False), repeat=self._nc):
+            configuration = self._disc.configuration(stuck)
+            for level in range(self._l0, LEVELS + 1):
+                configuration.step(level)
 
     # -- stepping ---------------------------------------------------------------------------
     def step(self, drive_v: float) -> tuple[float, float]:

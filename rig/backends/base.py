@@ -10,9 +10,9 @@ them in SI units. It must not allocate per call beyond Python floats: it fills a
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
-__all__ = ["Backend", "BackendError", "BackendInfo", "Sample"]
+__all__ = ["Backend", "BackendError", "BackendInfo", "BusStats", "CountsBus", "Sample"]
 
 
 class BackendError(RuntimeError):
@@ -39,6 +39,27 @@ class BackendInfo:
     description: str              # human-readable identity (plant and seed, or the slaves found)
     details: dict[str, str] = field(default_factory=dict)
     drive_limit_v: float = 10.0   # the DAC's range: |drive| is saturated to this, V
+
+
+@dataclass
+class BusStats:
+    """What the bus did in this run: cycles exchanged, frames lost, working-counter errors, late
+    replies, AL state reads beside the cycle (counts). The run file's stop record keeps each field
+    as `bus_<field>` (docs/hdf5-format.md)."""
+
+    cycles: int = 0
+    lost_frames: int = 0
+    wkc_errors: int = 0
+    late_replies: int = 0  # good replies that took longer than receive_timeout_us
+    state_checks: int = 0
+
+
+@runtime_checkable
+class CountsBus(Protocol):
+    """A backend that counts what its bus did (the EtherCAT master); the loop records `stats`
+    after `close` into the run's stop record."""
+
+    stats: BusStats
 
 
 class Backend(Protocol):

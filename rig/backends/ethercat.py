@@ -25,9 +25,8 @@ from __future__ import annotations
 
 import struct
 import time
-from dataclasses import dataclass
 
-from rig.backends.base import BackendError, BackendInfo, Sample
+from rig.backends.base import BackendError, BackendInfo, BusStats, Sample
 from rig.bus_config import BusConfig, FoundSlave, SignalSpec, compare_slaves, state_text
 
 __all__ = ["BusMismatch", "BusStats", "EthercatBackend", "scan"]
@@ -51,18 +50,6 @@ class BusMismatch(BackendError):
         self.problems = problems
         super().__init__(f"EtherCAT on {interface}: the bus does not match the configuration:\n"
                          + "\n".join(f"  {p}" for p in problems))
-
-
-@dataclass
-class BusStats:
-    """What the bus did in this run: cycles exchanged, frames lost, working-counter errors, late
-    replies, AL state reads beside the cycle."""
-
-    cycles: int = 0
-    lost_frames: int = 0
-    wkc_errors: int = 0
-    late_replies: int = 0  # good replies that took longer than receive_timeout_us
-    state_checks: int = 0
 
 
 class _Signal:

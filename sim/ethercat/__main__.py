@@ -66,7 +66,9 @@ def _plant(args: argparse.Namespace, config: SegmentConfig) -> SteppedPlant:
     if abs(plant_config.cycle_s - config.cycle_s) > 1e-12:
         raise ValueError(f"--plant cycle_s: expected the bus file's {config.cycle_s:g} s, got "
                          f"{plant_config.cycle_s:g} s")
-    return Plant(plant_config, args.scenario, args.seed)
+    plant = Plant(plant_config, args.scenario, args.seed)
+    plant.prepare()  # every matrix now: a cache miss in a cycle would cost several ms
+    return plant
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,19 +1,17 @@
 """rig.backends.ethercat (SOEM through pysoem) against the emulated segment on a veth pair.
 
 Each test starts `python -m sim.ethercat` on the emulator's end of a veth pair made for this module
-(root; skipped with the reason where the pair cannot be made) and talks to it with the real master.
+(root; skipped with the reason where the pair cannot be made; fixtures `link` and `emulate` in
+tests/rig/conftest.py) and talks to it with the real master.
 The emulator binds its static linear stand-in plant: force = 2 N/V x drive, displacement = 1 mm/N x
 force, seen by the master one cycle later.
 """
 
 from __future__ import annotations
 
-import json
-import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -21,84 +19,12 @@ import pytest
 from rig.backends.base import BackendError
 from rig.backends.ethercat import BusMismatch, EthercatBackend
 from rig.bus_config import FoundSlave, compare_slaves, load_bus
-from sim.ethercat.link import LinkError, veth_down, veth_up
 
 ROOT = Path(__file__).resolve().parents[2]
 REFERENCE = ROOT / "configs/rig/reference.yaml"
 ALT = ROOT / "configs/rig/alt.yaml"
 GAIN_N_PER_V, COMPLIANCE_M_PER_N = 2.0, 1e-3  # sim.ethercat.binding.LinearPlant's defaults
 DRIVE_LSB_V = 10 / 32767
-
-
-@pytest.fixture(scope="module")
-def link():
-    if os.geteuid() != 0:
-        pytest.skip("a veth pair needs root")
-    tag = os.getpid() % 100000
-    master, emulator = f"ecm{tag}t", f"ecs{tag}t"
-    try:
-        veth_up(master, emulator)
-    except LinkError as exc:
-        pytest.skip(f"cannot make a veth pair: {exc}")
-    yield master, emulator
-    veth_down(master)
-
-
-class Emulator:
-    """A `python -m sim.ethercat` subprocess and its JSON-lines events."""
-
-    def __init__(self, interface: str, bus: Path, events: Path, *args: str) -> None:
-        self.events_path = events
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "sim.ethercat", "--iface", interface, "--bus", str(bus),
-             "--events", str(events), *args], cwd=ROOT, stderr=subprocess.PIPE, text=True)
-        deadline = time.monotonic() + 20.0
-        while not any(e["event"] == "ready" for e in self.events()):
-            if self.proc.poll() is not None:
-                raise RuntimeError(f"emulator exited: {self.proc.stderr.read()}")
-            if time.monotonic() > deadline:
-                raise RuntimeError("emulator not ready after 20 s")
-            time.sleep(0.02)
-
-    def events(self) -> list[dict]:
-        if not self.events_path.exists():
-            return []
-        lines = self.events_path.read_text(encoding="utf-8").splitlines()
-        return [json.loads(line) for line in lines if line.endswith("}")]
-
-    def wait_for(self, event: str, timeout_s: float = 5.0, **fields: object) -> dict:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            found = [e for e in self.events() if e["event"] == event
-                     and all(e.get(k) == v for k, v in fields.items())]
-            if found:
-                return found[0]
-            time.sleep(0.005)
-        raise AssertionError(f"no {event!r} event within {timeout_s} s: {self.events()}")
-
-    def stop(self) -> list[dict]:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        return self.events()
-
-
-@pytest.fixture
-def emulate(link, tmp_path):
-    started: list[Emulator] = []
-
-    def start(bus: Path = REFERENCE, *args: str) -> Emulator:
-        emu = Emulator(link[1], bus, tmp_path / f"events{len(started)}.jsonl", *args)
-        started.append(emu)
-        return emu
-
-    yield start
-    for emu in started:
-        emu.stop()
 
 
 def _backend(link, bus: Path = REFERENCE) -> EthercatBackend:

@@ -1,0 +1,172 @@
+"""Campaigns over the emulated EtherCAT segment (root): `rig.campaign.run_campaign` with
+`rig.backend: ethercat` against `python -m sim.ethercat` bound to the simulated pantograph.
+
+- The FRF of a paced run over the bus agrees with the same run on the in-process backend (same
+  plant, scenario and per-run seed) within the random error of the two H1 estimates.
+- The bus's counts are in the run file's stop record (`bus_*`).
+- Each injected fault gets its documented reaction (docs/ethercat.md): lost frames within limits:
+  the run completes, ramps to 0 V and records the count; a cable pull or a slave in SAFE_OP: the run
+  is aborted, the reason names the slave (and its AL status code), the DAC is at 0 V.
+
+Fixtures `link` and `emulate`: tests/rig/conftest.py.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from analysis.dataset import read_run
+from analysis.frf import frf_with_coherence
+from rig.campaign import Selection, run_campaign, run_seed
+from rig.config import load_campaign
+from rig.manifest import PlannedRun
+
+ROOT = Path(__file__).resolve().parents[2]
+REFERENCE = ROOT / "configs/rig/reference.yaml"
+PLANT = ROOT / "configs/plant/pantograph.yaml"
+SEED = 3
+RUN = PlannedRun("safe", 1, 7.0, 1)
+
+CAMPAIGN = """\
+name: bus
+rig: {rig}
+scenarios: [{{name: safe, damaged: false}}]
+reference: safe
+levels_n: [7]
+friction_force_n: 15
+chirp: {{f_start_hz: 0, f_stop_hz: 10, duration_s: {duration_s}, fade_in_s: 2, fade_out_s: 1}}
+control: {{learning: {{enabled: false}}}}
+limits: {{max_force_n: 60, max_displacement_m: 0.05, max_drive_v: 10,
+          max_drive_slew_v_per_s: 2000}}
+ramp_s: {ramp_s}
+"""
+
+
+def _campaign(tmp_path: Path, rig: str, *, duration_s: float, ramp_s: float = 0.2):
+    path = tmp_path / f"campaign-{len(list(tmp_path.glob('campaign-*')))}.yaml"
+    path.write_text(CAMPAIGN.format(rig=rig, duration_s=duration_s, ramp_s=ramp_s))
+    return load_campaign(path)
+
+
+def _acquire(campaign, out: Path, *, realtime: bool):
+    """Run the campaign's one run; (summary, run file)."""
+    summaries = run_campaign(campaign, out=out, selection=Selection(), resume=False,
+                             realtime=realtime, confirm=lambda _: True, report=lambda k, p: None)
+    assert len(summaries) == 1
+    return summaries[0], read_run(out / "runs/safe/L1-7N/rep01.h5")
+
+
+def _over_bus(tmp_path: Path, link, emulate, *faults: str, duration_s: float = 4.0):
+    """The run over the emulated segment, the emulator bound to the pantograph with the run's
+    seed; (summary, run file, the running emulator)."""
+    fault_args = [a for f in faults for a in ("--fault", f)]
+    emu = emulate(REFERENCE, "--plant", str(PLANT), "--scenario", RUN.scenario, "--seed",
+                  str(run_seed(SEED, RUN)), "--realtime", "50", *fault_args)
+    campaign = _campaign(tmp_path, f"{{backend: ethercat, bus: {REFERENCE}, seed: {SEED}, "
+                                   f"interface: {link[0]}}}", duration_s=duration_s)
+    summary, run = _acquire(campaign, tmp_path / "bus", realtime=True)
+    return summary, run, emu
+
+
+
+def _frf(run, x: str, y: str):
+    return frf_with_coherence(run.column(x), run.column(y), 1.0 / run.cycle_s, band_hz=BAND_HZ,
+                              resolution_hz=RESOLUTION_HZ)
+
+
+BAND_HZ, RESOLUTION_HZ, MIN_COHERENCE = (1.0, 7.0), 0.25, 0.9
+
+
+@pytest.mark.slow
+def test_a_paced_run_over_the_bus_has_the_frf_of_the_same_run_in_process(tmp_path, link,
+                                                                        emulate):
+    summary, bus, emu = _over_bus(tmp_path, link, emulate, duration_s=24.0)
+    events = emu.stop()
+    assert summary.status == "complete" and bus.end_status == "complete"
+    assert bus.start["backend_kind"] == "ethercat" and bus.start["mode"] == "realtime"
+    sim = _campaign(tmp_path, f"{{backend: sim, plant: {PLANT}, seed: {SEED}}}", duration_s=24.0)
+    _, local = _acquire(sim, tmp_path / "sim", realtime=False)
+    assert local.metadata["seed"] == run_seed(SEED, RUN)
+    # the bus's counts in the stop record; a few lost frames are within the issue's target
+    st = bus.stop
+    assert st["bus_cycles"] >= st["cycles"] and st["bus_lost_frames"] <= 3
+    assert st["bad_cycles"] == st["bus_lost_frames"] + st["bus_wkc_errors"] <= 3
+    assert local.stop["bus_cycles"] == -1  # the in-process backend has no bus
+
+    # receptance X = displacement / force: both samples lag one cycle over the bus, X does not
+    h_bus, h_sim = _frf(bus, "force_n", "displacement_m"), _frf(local, "force_n", "displacement_m")
+    coherent = np.minimum(h_bus.coherence, h_sim.coherence) >= MIN_COHERENCE
+    assert coherent.sum() >= 0.75 * len(coherent)
+    rel = np.abs(h_bus.h - h_sim.h)[coherent] / np.abs(h_sim.h)[coherent]
+    # "within noise": the random error of |H1| from n_d segments (Bendat & Piersol, Eq. 9.90),
+    # eps = sqrt(1 - g2) / (|g| sqrt(2 n_d)); of the difference of two estimates, sqrt(2) eps;
+    # 3 of those. The two runs share the plant's seed (the emulator's noise sequences are only
+    # shifted by the bring-up frames), so they agree far closer: 0.2 % measured, 1 % asserted
+    # (a calibration off by 1 % in either signal fails).
+    g2 = np.minimum(h_bus.coherence, h_sim.coherence)[coherent]
+    eps = np.sqrt((1 - g2) / (2 * h_bus.n_segments * g2))
+    assert np.all(rel <= 3 * np.sqrt(2) * eps)
+    assert rel.max() <= 0.01
+
+    # drive -> force: over the bus the force comes back one cycle later, a phase of -2 pi f T
+    d_bus, d_sim = _frf(bus, "drive_v", "force_n"), _frf(local, "drive_v", "force_n")
+    omega = 2 * np.pi * d_bus.f_hz[coherent]
+    phase = np.angle(d_bus.h / d_sim.h)[coherent]
+    lag_cycles = -np.sum(omega * phase) / np.sum(omega**2) / bus.cycle_s
+    assert lag_cycles == pytest.approx(1.0, abs=0.05)
+    assert events[-1]["event"] == "stopped" and events[-1]["drive_v"] == 0.0
+
+
+FAULT_AT = 1500  # process-data frames from the emulator's start: about 1.4 s into the run
+
+
+@pytest.mark.parametrize("fault, status, reason", [
+    (f"lose:at={FAULT_AT},count=5", "complete", ""),
+    (f"lose:at={FAULT_AT},count=30", "aborted",
+     r"^backend: 10 consecutive bad cycles \(max_bad_cycles = 10\)$"),
+    (f"pull:slave=3,at={FAULT_AT}", "aborted",
+     r"^backend fault: .*working counter 3, expected 8: slave 3 \(EL5101\) does not answer "
+     r"\(cable pulled or slave lost\); slave 4 \(EL4132\) does not answer"),
+    (f"safeop:slave=4,at={FAULT_AT},code=0x1A", "aborted",
+     r"^backend fault: .*working counter 6, expected 8: slave 4 \(EL4132\) left OP: "
+     r"SAFE_OP\+ERROR, AL status code 0x001A"),
+])
+def test_each_injected_fault_gets_its_documented_reaction(tmp_path, link, emulate, fault, status,
+                                                          reason):
+    summary, run, emu = _over_bus(tmp_path, link, emulate, fault)
+    assert run.stop["status"] == status and re.search(reason, run.stop["reason"]), run.stop
+    assert summary.status == run.end_status
+    st = run.stop
+    drive = run.column("drive_v")
+    if fault.startswith("lose"):
+        lost = int(fault.split("count=")[1])
+        assert st["bus_lost_frames"] >= min(lost, 11)  # the master stops counting at the 11th
+        assert st["bad_cycles"] >= min(lost, 10)
+    if status == "complete":  # the run ramps down to 0 V over ramp_s and completes
+        assert st["ramp_start_cycle"] >= 0 and drive[-1] == 0.0
+        assert len(drive) - st["ramp_start_cycle"] == round(0.2 / run.cycle_s)
+        assert st["max_consecutive_bad_cycles"] == 5
+    else:  # the backend failed: no further exchange; close (or the watchdog) sets 0 V
+        assert st["rows"] == st["cycles"] > FAULT_AT - 200
+    if fault.startswith("pull"):  # nothing reaches the DAC beyond the pull: its watchdog
+        watchdog = emu.wait_for("watchdog", timeout_s=2.0, slave=4)
+        assert watchdog["drive_v"] == 0.0 and watchdog["since_output_s"] <= 0.1 + 0.02
+    events = emu.stop()
+    if fault.startswith("safeop"):  # out of OP, the DAC puts out its safe state at once
+        assert any(e["event"] == "state" and e["slave"] == 4 and e["new"] == "SAFE_OP+ERROR"
+                   for e in events)
+    assert events[-1]["event"] == "stopped" and events[-1]["drive_v"] == 0.0
+
+
+def test_the_demo_campaign_names_the_seed_its_emulator_needs():
+    campaign = load_campaign(ROOT / "configs/demo-ethercat.yaml")
+    rig = campaign.spec.rig
+    assert (rig.backend, len(campaign.spec.scenarios), rig.interface) == ("ethercat", 1, None)
+    (run,) = [PlannedRun(s.name, 1, q, 1) for s in campaign.spec.scenarios
+              for q in campaign.spec.levels_n]
+    assert f"--seed {run_seed(rig.seed, run)} " in campaign.text
+    assert f"--scenario {run.scenario} " in campaign.text
