@@ -49,6 +49,8 @@ def test_the_repository_demo_campaign_loads() -> None:
     ("  - name: bolt\n", "  - name: safe\n", r":5: scenarios\[1\]\.name: duplicate scenario"),
     ("plant: plant.yaml", "plant: nowhere.yaml", r"rig\.plant: no such file"),
     ("backend: sim, plant: plant.yaml,", "backend: ethercat,", r":2: rig\.bus: the ethercat"),
+    ("seed: 3}", "seed: 3, interface: ecm0}", r":2: rig\.interface: only the ethercat backend "
+                                             r"has an interface \(got 'ecm0'\)"),
     ("max_force_n: 50", "max_force_n: -5", r":10: limits\.max_force_n: .*greater than 0"),
 ])
 def test_bad_campaigns_are_refused_with_file_line_and_key(tmp_path: Path, old: str, new: str,

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from analysis.dataset import read_run
-from rig.backends.base import Sample
+from rig.backends.base import BusStats, Sample
 from rig.channels import CHANNELS, COLUMN
 from rig.fakes import LinearBackend, SineStimulus
 from rig.loop import Limits, RunResult, StartRecord, run_once
@@ -306,3 +306,36 @@ def test_every_exit_leaves_a_closed_readable_file_with_its_end_status(
     assert run.end_status == result.end_status
     assert re.fullmatch(expected, run.end_status), run.end_status
     assert len(run.samples) == result.cycles == run.stop["rows"]
+
+
+class CountingBackend(LinearBackend):
+    """A backend on a bus (`CountsBus`): counts its exchanges, and one more frame at close."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.stats = BusStats()
+
+    def exchange(self, drive_v: float):
+        self.stats.cycles += 1
+        self.stats.lost_frames += self.stats.cycles % 100 == 0
+        return super().exchange(drive_v)
+
+    def close(self) -> None:
+        super().close()
+        self.stats.state_checks += 1
+
+
+def test_the_stop_record_has_the_bus_counts_read_after_close(tmp_path: Path) -> None:
+    backend = CountingBackend()
+    run_once(backend, SineStimulus(duration_s=1.0), Recorder(tmp_path / "bus.h5", config_yaml="",
+             metadata={}), limits=LIMITS, realtime=False, ramp_s=0.05)
+    stop = read_run(tmp_path / "bus.h5").stop
+    assert {k: v for k, v in stop.items() if k.startswith("bus_")} == {
+        "bus_cycles": backend.exchanges, "bus_lost_frames": backend.exchanges // 100,
+        "bus_wkc_errors": 0, "bus_late_replies": 0, "bus_state_checks": 1}
+    run_once(LinearBackend(), SineStimulus(duration_s=0.1), Recorder(
+        tmp_path / "no-bus.h5", config_yaml="", metadata={}), limits=LIMITS, realtime=False,
+        ramp_s=0.05)
+    stop = read_run(tmp_path / "no-bus.h5").stop
+    assert {stop[f"bus_{name}"] for name in ("cycles", "lost_frames", "wkc_errors",
+                                             "late_replies", "state_checks")} == {-1}
