@@ -296,3 +296,18 @@ def test_bad_scenario_and_a_stinger_too_stiff_for_the_cycle() -> None:
                                          r"for a 0.001 s cycle, got 132705 Hz \(a stinger or "
                                          r"element too stiff\)"):
         Plant(config(RIG, **{"stiffness_n_per_m: 2.0e5": "stiffness_n_per_m: 1.0e12"}))
+
+
+def test_prepare_builds_every_configuration_and_changes_no_run():
+    from pathlib import Path
+
+    from sim.plant import load_plant
+
+    config = load_plant(Path(__file__).parents[2] / "configs/plant/pantograph.yaml")
+    drives = [6.0 * math.sin(2 * math.pi * 3.0 * k * config.cycle_s) for k in range(3000)]
+    plain, prepared = Plant(config, "safe", 4), Plant(config, "safe", 4)
+    prepared.prepare()
+    assert prepared.stick_configurations == 2 ** len(prepared.contacts)
+    assert plain.stick_configurations < prepared.stick_configurations
+    assert_array_equal([plain.step(d) for d in drives], [prepared.step(d) for d in drives])
+    assert plain.event_cycles > 0  # the run went through stick-slip events
