@@ -2,7 +2,8 @@
 `solve_ivp` integration of the same equations over the same seconds, and their agreement.
 
 Per scenario: a chirp drive 0 -> 10 Hz (1.4 V, about 7 N) through the stinger with every sensor,
-noise and the ambient force on; each `step` timed on its own (median, p99, mean), the fraction of
+noise and the ambient force on, once cold (`cold_run_s`: with the first-time matrix exponentials)
+and again after `reset()` with each `step` timed on its own (median, p99, mean), the fraction of
 cycles that took the event path; then the first `--reference-s` seconds again through
 `sim.plant_reference.reference_run` (DOP853, rtol 1e-11) with the drive and ambient force the
 plant applied, its time per cycle and the largest deviation of any DOF relative to its peak.
@@ -48,6 +49,11 @@ def scenario(config_path: Path, name: str, seconds: float, reference_s: float) -
     config = load_plant(config_path)
     plant = Plant(config, name, seed=1)
     drive = chirp(seconds, plant.cycle_s, 1.4)
+    t0 = time.perf_counter()
+    for u in drive:  # cold: every stick configuration's matrices computed on first use
+        plant.step(u)
+    cold_s = time.perf_counter() - t0
+    plant.reset()  # warm: the caches stay, the run restarts
     times = np.empty(len(drive))
     applied, ambient = np.empty(len(drive)), np.empty(len(drive))
     x = np.empty((len(drive), len(plant.labels)))
@@ -69,6 +75,7 @@ def scenario(config_path: Path, name: str, seconds: float, reference_s: float) -
         "cycles": len(drive),
         "step_us": {"median": float(np.median(us)), "p99": float(np.percentile(us, 99)),
                     "mean": float(us.mean()), "max": float(us.max())},
+        "cold_run_s": cold_s,
         "event_cycle_fraction": plant.event_cycles / len(drive),
         "stick_configurations": plant.stick_configurations,
         "run_100s_s": float(us.mean()) * 1e-6 * 100.0 / plant.cycle_s,

@@ -126,6 +126,7 @@ class Plant:
                              f" Hz for a {self.cycle_s:g} s cycle, got {f_max:g} Hz "
                              "(a stinger or element too stiff)")
         self._nc = len(asm.contacts)
+        self._piece_s = [self.cycle_s / (1 << level) for level in range(LEVELS + 1)]
         self._inv_m = [1.0 / asm.mass[c.dof] for c in asm.contacts]
         self._vel_index = [asm.vel(c.dof) for c in asm.contacts]
         self._pos_index = [asm.pos(c.dof) for c in asm.contacts]
@@ -221,16 +222,17 @@ class Plant:
         if self._l0 == 0:
             np.dot(self._p0, a[1], out=b[2])
             obs = b[3].tolist()
-            if not self._check(self._obs, obs, self.cycle_s):
+            code = self._check(self._obs, obs, self.cycle_s)
+            if not code:
                 if self._track:
                     self._account(self._cfg, 0)
                 self._a, self._b = b, a
                 self._obs = obs
             else:
-                self._advance_with_events()
+                self._advance_with_events(obs, code)
                 self._event_cycles += 1
         else:
-            self._advance_with_events()
+            self._advance_with_events(None, 0)
             self._event_cycles += 1
         self._cycles += 1
         obs = self._obs
@@ -277,27 +279,34 @@ class Plant:
                         hint = 1
         return hint
 
-    def _advance_with_events(self) -> None:
+    def _advance_with_events(self, ob: list[float] | None, code: int) -> None:
         """The cycle in dyadic pieces down to cycle / 2^LEVELS around events; the current state is
-        in self._a, a candidate piece's end goes to self._b. A piece that ends past an event is
-        halved, or, the first time, the event's tick is estimated and reached in as few pieces as
-        its binary digits (`jump`), one tick being checked there."""
+        in self._a, a candidate piece's end goes to self._b (`ob`, `code`: the observations and
+        check of a first piece already tried at the coarsest level). A piece that ends past an
+        event is halved, or, the first time, the event's tick is estimated and reached in as few
+        pieces as its binary digits (`jump`), one tick being checked there."""
         end = 1 << LEVELS
+        l0 = self._l0
+        durations = self._piece_s
+        check = self._check
         t, jump = 0, 0
-        level = self._l0
+        level = l0
         while t < end:
             a, b, cfg = self._a, self._b, self._cfg
-            np.dot(cfg.step(level), a[1], out=b[2])
-            ob = b[3].tolist()
-            code = self._check(self._obs, ob, self.cycle_s / (1 << level))
+            if ob is None:
+                np.dot(cfg.step(level), a[1], out=b[2])
+                ob = b[3].tolist()
+                code = check(self._obs, ob, durations[level])
             if code and level < LEVELS:
                 if code == 2 and not jump:
                     jump = self._ticks_before_event(self._obs, ob, level)
                     if jump:
                         level = LEVELS + 1 - jump.bit_length()
+                        ob = None
                         continue
                 jump = 0
                 level += 1
+                ob = None
                 continue
             if self._track:
                 self._account(cfg, level)
@@ -306,13 +315,14 @@ class Plant:
             else:
                 self._a, self._b = b, a
                 self._obs = ob
+            ob = None
             size = 1 << (LEVELS - level)
             t += size
             if jump:
                 jump -= size
                 level = LEVELS + 1 - jump.bit_length() if jump else LEVELS
                 continue
-            while level > self._l0 and t % (1 << (LEVELS - level + 1)) == 0:
+            while level > l0 and t % (1 << (LEVELS - level + 1)) == 0:
                 level -= 1
 
     def _ticks_before_event(self, oa: list[float], ob: list[float], level: int) -> int:

@@ -15,19 +15,19 @@ structure:
   masses:
     - {name: frame, mass_kg: 10.0}       # lower frame and arms moving with the base hinges
     - {name: knee, mass_kg: 3.0}         # knee joint between lower and upper arms
-    - {name: pan-head, mass_kg: 35.0}    # driven point, includes the 1.5 kg diagonal bar
+    - {name: pan-head, mass_kg: 35.0}    # driven point, includes the 0.9 kg diagonal bar
   elements:
     # lifting springs of the base: with the whole structure on them, the frictionless dominant
-    # mode at 2.54 Hz; their seals and pivots give half of that mode's damping
-    - {name: lifting-spring, between: [frame, ground], stiffness_n_per_m: 19000,
+    # mode at 2.64 Hz; their seals and pivots give half of that mode's damping
+    - {name: lifting-spring, between: [frame, ground], stiffness_n_per_m: 17000,
        damping_n_s_per_m: 240}
-    # the hydraulic dashpot between base and frame: the other half (13.1 % -> 6.7 % without it)
+    # the hydraulic dashpot between base and frame: the other half (18.6 % -> 9.2 % without it)
     - {name: hydraulic-damper, between: [frame, ground], damping_n_s_per_m: 250}
     # lower arms: stiff, so that the knee moves with the frame unless its hinge slips
     - {name: lower-arm, between: [knee, frame], stiffness_n_per_m: 200000, damping_n_s_per_m: 20}
-    # upper arms: the pan head on them with every hinge stuck resonates at 4.10 Hz, 2.5 % damped
-    - {name: upper-arm, between: [pan-head, knee], stiffness_n_per_m: 23227,
-       damping_n_s_per_m: 45.1}
+    # upper arms: the pan head on them with every hinge stuck resonates at 5.50 Hz, 2.5 % damped
+    - {name: upper-arm, between: [pan-head, knee], stiffness_n_per_m: 41798,
+       damping_n_s_per_m: 60.5}
   driven: pan-head
   friction_scatter: 0.1   # the hinges' friction from run to run (relative standard deviation)
   joints:
@@ -39,12 +39,12 @@ damage:
   bolt-removed:
     description: >
       The bolt of the diagonal bar removed: the bar hangs from the pan head as a cantilever, its
-      vertical and lateral bending (1.4 % and 1.9 % damped) at 3.60 and 4.60 Hz with every hinge
+      vertical and lateral bending (1.8 % and 1.7 % damped) at 3.60 and 4.60 Hz with every hinge
       stuck.
     detach:
-      - {name: bar-vertical, mass: pan-head, part_mass_kg: 1.0, stiffness_n_per_m: 567,
+      - {name: bar-vertical, mass: pan-head, part_mass_kg: 0.6, stiffness_n_per_m: 311,
          damping_n_s_per_m: 0.5}
-      - {name: bar-lateral, mass: pan-head, part_mass_kg: 0.5, stiffness_n_per_m: 367,
+      - {name: bar-lateral, mass: pan-head, part_mass_kg: 0.3, stiffness_n_per_m: 255,
          damping_n_s_per_m: 0.3}
   damper-removed:
     description: The hydraulic dashpot unpinned.
