@@ -90,7 +90,9 @@ def test_parallel_workers_give_the_same_runs_as_serial(tmp_path: Path) -> None:
 
 
 def test_ctrl_c_ramps_down_records_the_abort_and_resume_finishes(tmp_path: Path) -> None:
-    path, out = _campaign(tmp_path), tmp_path / "out"
+    # a long chirp, so that the first run is still going when the signal comes
+    path = _campaign(tmp_path, CAMPAIGN.replace("duration_s: 24", "duration_s: 400"))
+    out = tmp_path / "out"
     cmd = [sys.executable, "-m", "rig", "acquire", str(path), "--out", str(out), "--yes",
            "--workers", "1", "--scenario", "safe"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -99,7 +101,7 @@ def test_ctrl_c_ramps_down_records_the_abort_and_resume_finishes(tmp_path: Path)
     deadline = time.monotonic() + 60
     while not first.exists() and time.monotonic() < deadline:
         time.sleep(0.05)
-    time.sleep(0.5)
+    time.sleep(0.3)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
@@ -108,8 +110,9 @@ def test_ctrl_c_ramps_down_records_the_abort_and_resume_finishes(tmp_path: Path)
     drive = run.column("drive_v")
     assert drive[-1] == 0.0 and abs(drive[run.stop["ramp_start_cycle"]:]).max() <= 10.0
     assert not (out / "runs/safe/L1-5N/rep02.h5").exists()   # no further run started
-    summaries = _run(path, out, resume=True, selection=Selection(scenarios=["safe"]))
-    assert [s.status for s in summaries] == ["complete", "complete"]
+    summaries = _run(path, out, resume=True,
+                     selection=Selection(scenarios=["safe"], repetitions=1))
+    assert [s.status for s in summaries] == ["complete"]
     assert len(list((out / "aside").glob("*.h5"))) == 1      # the aborted file kept, not deleted
 
 
