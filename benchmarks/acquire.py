@@ -1,0 +1,94 @@
+"""Benchmark of one simulated run through the whole chain, in virtual time (issue 3's speed figure).
+
+    python benchmarks/acquire.py [--sweep-s 100] [--level-n 7] [--repeat 3]
+
+A run of a `--sweep-s` chirp on the simulated pantograph (`configs/plant/pantograph.yaml`): plant,
+excitation and control, the loop and the HDF5 recorder, through `rig.loop.run_once`, as
+`rig acquire --virtual` runs it. Baselines in the same invocation, over the same number of cycles:
+the plant alone (`Plant.step` in a bare loop) and the plant with the excitation (`step` of both, no
+loop, no recorder). Prints one JSON object: wall seconds (median of `--repeat`), per-cycle cost (us)
+of each, and the ratios. Target (issue 3): a 100 s run in <= 2 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+from rig.backends.sim import SimBackend
+from rig.control import ControlConfig
+from rig.excitation import ChirpConfig, Excitation
+from rig.loop import Limits, run_once
+from rig.recorder import Recorder
+from sim.plant import Plant, load_plant
+
+PLANT = Path(__file__).parents[1] / "configs" / "plant" / "pantograph.yaml"
+LIMITS = Limits(max_force_n=60.0, max_displacement_m=0.05, max_drive_v=10.0,
+                max_drive_slew_v_per_s=2000.0)
+
+
+def _full_run(chirp: ChirpConfig, level_n: float, folder: Path, k: int) -> tuple[float, int]:
+    plant = load_plant(PLANT)
+    excitation = Excitation(chirp, ControlConfig(), level_n, plant.cycle_s)
+    recorder = Recorder(folder / f"run{k}.h5", config_yaml="benchmark: true\n",
+                        metadata={"benchmark": "acquire"})
+    t0 = time.perf_counter()
+    result = run_once(SimBackend(plant, "safe", seed=k), excitation, recorder, limits=LIMITS,
+                      realtime=False, ramp_s=0.2)
+    return time.perf_counter() - t0, result.cycles
+
+
+def _plant_only(cycles: int) -> float:
+    plant = Plant(load_plant(PLANT), "safe", seed=0)
+    t0 = time.perf_counter()
+    step = plant.step
+    for k in range(cycles):
+        step(0.5 if (k // 100) % 2 else -0.5)
+    return time.perf_counter() - t0
+
+
+def _plant_and_excitation(chirp: ChirpConfig, level_n: float, cycles: int) -> float:
+    config = load_plant(PLANT)
+    plant = Plant(config, "safe", seed=0)
+    excitation = Excitation(chirp, ControlConfig(), level_n, config.cycle_s)
+    force = 0.0
+    t0 = time.perf_counter()
+    for _ in range(cycles):
+        force = plant.step(excitation.step(force))[0]
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sweep-s", type=float, default=100.0)
+    parser.add_argument("--level-n", type=float, default=7.0)
+    parser.add_argument("--repeat", type=int, default=3)
+    args = parser.parse_args()
+    chirp = ChirpConfig(duration_s=args.sweep_s)
+    with tempfile.TemporaryDirectory() as tmp:
+        runs = [_full_run(chirp, args.level_n, Path(tmp), k) for k in range(args.repeat)]
+    wall = statistics.median(w for w, _ in runs)
+    cycles = runs[0][1]
+    plant_s = statistics.median(_plant_only(cycles) for _ in range(args.repeat))
+    both_s = statistics.median(_plant_and_excitation(chirp, args.level_n, cycles)
+                               for _ in range(args.repeat))
+    us = 1e6 / cycles
+    print(json.dumps({
+        "sweep_s": args.sweep_s, "simulated_s": cycles * 1e-3, "cycles": cycles,
+        "load_1min": os.getloadavg()[0],
+        "full_run_wall_s": round(wall, 3),
+        "full_run_wall_s_per_100s_of_sweep": round(wall * 100.0 / args.sweep_s, 3),
+        "target_s_per_100s": 2.0,
+        "us_per_cycle": {"full_run": round(wall * us, 2), "plant_only": round(plant_s * us, 2),
+                         "plant_and_excitation": round(both_s * us, 2)},
+        "ratio_full_to_plant_and_excitation": round(wall / both_s, 3),
+    }, indent=1))
+
+
+if __name__ == "__main__":
+    main()
