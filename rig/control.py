@@ -13,13 +13,14 @@ feedforward, or the constant `initial_drive_v_per_n`) and `c` a dimensionless co
 (N), both over the same tracking window (the last whole chirp period of phase). Their ratio is the
 gain of the plant relative to the profile, measured without lag between cause and effect, so
 `c = c_goal` would hold the target after one window whatever the plant's gain. `c` follows `c_goal`
-in the log domain, first-order with a time constant of `correction_time_windows` windows (default 0:
-at once) or, with a feedforward profile, `correction_time_windows_learned` (default 4), and never
-faster than `max_correction_db_per_s`. Without a profile the controller is an estimate-and-invert
-loop whose error comes from the plant's gain changing within one window (a resonance's force
-drop-out swept fast). With a good profile `c` stays near 1 and only slow drifts are corrected:
-inverting at once there would chase the cycle-to-cycle scatter of stick-slip, which does not repeat
-and which reacting to only adds to.
+in the log domain, first-order with a time constant of `correction_time_windows` windows or, with a
+feedforward profile, `correction_time_windows_learned` windows, plus `correction_time_s` (all 0 by
+default: at once), and never faster than `max_correction_db_per_s`. Without a profile the
+controller is an estimate-and-invert loop whose error comes from the plant's gain changing within
+one window (a resonance's force drop-out swept fast); with one, the profile carries the gain's
+shape over frequency without lag and `c` what differs from the run it was learned in. A slower
+correction chases less of the cycle-to-cycle scatter of stick-slip but follows less of the
+run-to-run changes of friction (see `docs/control.md` for the measured trade-off).
 
 Learning (`DriveProfile.learn`) is iterative learning control over repetitions of the same chirp:
 the drive a run applied, corrected by the error it achieved, becomes the next run's `P(f)`.
@@ -69,8 +70,8 @@ class LearningConfig(StrictModel):
     """How a drive profile is learned from a run (see `DriveProfile.learn`)."""
 
     enabled: bool = True
-    resolution_hz: Annotated[float, Field(gt=0, le=0.5, allow_inf_nan=False)] = 0.005
-    smoothing_hz: NonNegative = 0.01      # width of the zero-phase moving average over frequency
+    resolution_hz: Annotated[float, Field(gt=0, le=0.5, allow_inf_nan=False)] = 0.01
+    smoothing_hz: NonNegative = 0.03      # width of the zero-phase moving average over frequency
     gain: Annotated[float, Field(ge=0, le=1.5, allow_inf_nan=False)] = 1.0  # ILC gain on the error
     memory: Annotated[int, Field(ge=1)] = 1  # runs averaged into the profile (1: the newest only)
     max_step_db: Positive = 6.0           # largest change per run from the drive applied, dB
@@ -83,7 +84,7 @@ class ControlConfig(StrictModel):
     tracking_max_window_s: Annotated[float, Field(gt=0, le=60, allow_inf_nan=False)] = 4.0
     initial_drive_v_per_n: Positive = 0.1     # drive per N of target without a profile, V/N
     correction_time_windows: NonNegative = 0.0  # time constant of the correction, in windows
-    correction_time_windows_learned: NonNegative = 4.0  # the same with a feedforward profile
+    correction_time_windows_learned: NonNegative = 0.0  # the same with a feedforward profile
     correction_time_s: NonNegative = 0.0        # added to either, s
     max_correction_db_per_s: Positive = 40.0
     drive_limit_v: Positive = 10.0            # the controller never asks for more amplitude, V
