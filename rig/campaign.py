@@ -27,7 +27,7 @@ from analysis.dataset import is_complete, read_run
 from rig.backends.base import Backend
 from rig.config import Campaign
 from rig.control import DriveProfile
-from rig.excitation import Excitation
+from rig.excitation import Excitation, learn_profile
 from rig.loop import run_once
 from rig.manifest import CampaignFolder, PlannedRun, campaign_identity, plan_runs
 from rig.recorder import Recorder
@@ -132,8 +132,9 @@ def execute_run(campaign: Campaign, folder: CampaignFolder, run: PlannedRun, *,
     if result.status == "complete" and learning:
         data = read_run(path)
         profile_path.parent.mkdir(parents=True, exist_ok=True)
-        DriveProfile.learn(data.column("chirp_freq_hz"), data.column("drive_amplitude_v"),
-                           data.column("target_force_n"), previous=profile).save(profile_path)
+        learn_profile(*(data.column(c) for c in ("chirp_freq_hz", "chirp_phase_rad", "force_n",
+                                                 "drive_amplitude_v", "target_force_n")),
+                      previous=profile, settings=spec.control.learning).save(profile_path)
     quality = result.control_quality_db or (float("nan"), float("nan"))
     return RunSummary(run.run_id, result.end_status, seconds, quality[0], quality[1],
                       result.lateness.p99_s, result.bad_cycles)

@@ -309,15 +309,18 @@ def learn_profile(freq_hz: ArrayLike, phase_rad: ArrayLike, force_n: ArrayLike,
                   settings: LearningConfig | None = None) -> DriveProfile:
     """The next repetition's feedforward from one run's recorded channels (`rig.channels`:
     `chirp_freq_hz`, `chirp_phase_rad`, `force_n`, `drive_amplitude_v`, `target_force_n`):
-    `DriveProfile.learn` with the zero-lag amplitude of the recorded force. Rows after the phase
-    stops rising (the loop's ramp to zero keeps the last stimulus values) are left out."""
+    `DriveProfile.learn` with the zero-lag amplitude of the recorded force. Rows before the phase
+    starts rising and after it stops (the loop's ramp to zero keeps the last stimulus values) are
+    left out."""
     ph = np.asarray(phase_rad, dtype=float)
-    rising = np.flatnonzero(np.diff(ph) <= 0)
-    end = int(rising[0]) + 1 if rising.size else ph.size
-    cut = [np.asarray(a, dtype=float)[:end]
+    # the ramp rows repeat the last phase, and a chirp from 0 Hz starts with flat-phase rows:
+    # keep the rows from the first rise to the last one
+    rises = np.flatnonzero(np.diff(ph) > 0)
+    begin, end = (int(rises[0]), int(rises[-1]) + 2) if rises.size else (0, ph.size)
+    cut = [np.asarray(a, dtype=float)[begin:end]
            for a in (freq_hz, force_n, drive_amplitude_v, target_force_n)]
     f, force, drive, target = cut
-    amplitude = tracked_amplitude(ph[:end], force, centered=True)
+    amplitude = tracked_amplitude(ph[begin:end], force, centered=True)
     amplitude = np.where(np.isfinite(amplitude), amplitude, 0.0)   # no window at the two ends
     return DriveProfile.learn(f, drive, target, previous, force_amplitude_n=amplitude,
                               settings=settings)
