@@ -348,8 +348,9 @@ def test_online_quality_agrees_with_control_quality_on_the_recorded_rows() -> No
 
 def test_learn_profile_from_recorded_rows_recovers_the_inverse_gain() -> None:
     """Rows as the loop records them (row k: the state that produced drive k and the force of
-    cycle k), then a ramp whose stimulus columns stand still: the learned profile is the plant's
-    inverse gain, drop-out included, wherever the drive changes slowly within a window."""
+    cycle k), with a flat-phase row first and a ramp whose stimulus columns stand still last: the
+    learned profile is the plant's inverse gain, drop-out included, wherever the drive changes
+    slowly within a window."""
     def gain(f: float) -> float:
         return 20.0 / (1 + 0.6 * math.exp(-(((f - 3.0) / 0.1) ** 2)))    # N/V
 
@@ -363,6 +364,7 @@ def test_learn_profile_from_recorded_rows_recovers_the_inverse_gain() -> None:
         rows.append((ex.chirp_freq_hz, ex.chirp_phase_rad, force, ex.drive_amplitude_v,
                      ex.target_force_n))
     rows += [(*rows[-1][:2], 0.0, *rows[-1][3:])] * 200          # the ramp to zero
+    rows = [(0.0, 0.0, 0.0, 0.0, 0.0), *rows]    # a row before the first step (a 0 Hz start)
     f, ph, q, u, t = np.array(rows).T
     profile = learn_profile(f, ph, q, u, t)
     grid = np.arange(1.0, 9.9, 0.01)       # (below: the correction's first jump, at 0.6 Hz)
