@@ -44,11 +44,22 @@ def sigma_band_db(level: LevelFrf) -> tuple[NDArray[np.float64], NDArray[np.floa
     return db(np.maximum(magnitude - level.spread, magnitude * 1e-3)), db(magnitude + level.spread)
 
 
-def _frf_axes(mag: Axes, phase: Axes, level: LevelFrf, color: str, label: str) -> None:
+def unwrapped_phase_deg(f_hz: np.ndarray, h: np.ndarray, anchor_hz: float) -> np.ndarray:
+    """The phase of `h` unwrapped over frequency, in degrees, shifted by whole turns so that it
+    lies in (-180, 180] at `anchor_hz` (the start of the analysis band): FRFs unwrapped from a
+    noisy low-frequency end would otherwise differ by whole turns and not overlay."""
+    phase = np.unwrap(np.angle(h))
+    at = min(int(np.searchsorted(f_hz, anchor_hz)), len(phase) - 1)
+    turns = np.round(phase[at] / (2 * np.pi))
+    return np.degrees(phase - 2 * np.pi * turns)
+
+
+def _frf_axes(mag: Axes, phase: Axes, level: LevelFrf, color: str, label: str,
+              anchor_hz: float) -> None:
     lo, hi = sigma_band_db(level)
     mag.fill_between(level.f_hz, lo, hi, color=color, alpha=0.25, linewidth=0)
     mag.plot(level.f_hz, db(level.mean), color=color, label=f"{label} (n = {level.n_used})")
-    phase.plot(level.f_hz, np.degrees(np.unwrap(np.angle(level.mean))), color=color)
+    phase.plot(level.f_hz, unwrapped_phase_deg(level.f_hz, level.mean, anchor_hz), color=color)
 
 
 def frf_figure(result: StudyResult, scenario: str) -> Figure:
@@ -59,9 +70,10 @@ def frf_figure(result: StudyResult, scenario: str) -> Figure:
     axes = fig.subplots(len(levels), 2, squeeze=False, sharex=True)
     for (mag, phase), (level_n, level) in zip(axes, levels.items(), strict=True):
         if scenario != result.reference and level_n in reference:
-            _frf_axes(mag, phase, reference[level_n], SAFE_COLOR, result.reference)
+            _frf_axes(mag, phase, reference[level_n], SAFE_COLOR, result.reference,
+                      result.band_hz[0])
         _frf_axes(mag, phase, level, DAMAGED_COLOR if scenario != result.reference else SAFE_COLOR,
-                  scenario)
+                  scenario, result.band_hz[0])
         for ax in (mag, phase):
             ax.axvspan(*result.band_hz, color="#eeeeee", zorder=-1)
             ax.grid(alpha=0.3)

@@ -126,3 +126,15 @@ def test_headless_chromium_shows_the_figures(page: str, tmp_path: Path) -> None:
     assert _color_fraction(image, DAMAGED_COLOR) > 1e-4  # damaged ones (text is black)
     (tmp_path / "bare.html").write_text(re.sub(r"<img [^>]*>", "", page), encoding="utf-8")
     assert _color_fraction(_screenshot(browser, tmp_path / "bare.html"), SAFE_COLOR) < 1e-5
+
+
+def test_displayed_phases_agree_at_the_band_start_whatever_their_noisy_low_end() -> None:
+    from analysis.report_figures import unwrapped_phase_deg
+
+    f = np.linspace(0.0, 10.0, 201)
+    h = np.exp(-1j * 2 * np.pi * 0.3 * f)          # a pure delay: phase -108 deg per Hz
+    noisy = h.copy()
+    noisy[:3] *= np.exp(1j * np.array([3.0, -3.0, 3.0]))   # a low end that unwraps differently
+    a, b = unwrapped_phase_deg(f, h, 1.0), unwrapped_phase_deg(f, noisy, 1.0)
+    assert -180 < a[20] <= 180 and np.allclose(a[20:], b[20:])
+    assert np.allclose(np.diff(a[20:]), -108.0 * 0.05)
