@@ -14,7 +14,7 @@ from typing import Annotated
 
 import typer
 
-from rig import cli_acquire, cli_analyze, cli_bus, cli_simulate, cli_view
+from rig import cli_acquire, cli_analyze, cli_bus, cli_plan, cli_simulate, cli_view
 
 __all__ = ["app", "main"]
 
@@ -31,6 +31,7 @@ app.add_typer(cli_bus.app, name="bus")
 app.command("view")(cli_view.view)
 cli_acquire.register(app)
 cli_analyze.register(app)
+cli_plan.register(app)
 
 
 def _print_version(value: bool) -> None:
