@@ -27,7 +27,8 @@ from sim.plant import Plant, load_plant
 
 __all__ = ["PlanError", "PlanResult", "chirp_force", "open_loop_frf", "predict"]
 
-SEED_OFFSET = 1_000_000   # plan seeds never coincide with a campaign's run seeds
+SEED_OFFSET = 10**9   # plan seeds: SEED_OFFSET + base seed * 10^6 + scenario * 10^4 + level * 100
+MAX_SEEDS = 100       # + repetition, so that no two runs of a plan share a seed
 
 
 class PlanError(ValueError):
@@ -85,14 +86,15 @@ def predict(campaign: Campaign, *, seeds: int = 3, workers: int | None = None) -
     if spec.rig.backend != "sim" or spec.rig.plant is None:
         raise PlanError(f"rig.backend: expected 'sim' with a plant file for a prediction, got "
                         f"{spec.rig.backend!r}")
-    if seeds < 2:
-        raise PlanError(f"seeds: expected at least 2 (a spread needs two runs), got {seeds}")
+    if not 2 <= seeds <= MAX_SEEDS:
+        raise PlanError(f"seeds: expected 2 to {MAX_SEEDS} (a spread needs two runs), got "
+                        f"{seeds}")
     band = tuple(spec.analysis.band_hz)
     resolution = spec.analysis.resolution_hz
     plant_path = str(campaign.resolve(spec.rig.plant))
     names = [s.name for s in spec.scenarios]
-    jobs = [(plant_path, name, float(q), SEED_OFFSET + spec.rig.seed * 10_000 + 100 * si
-             + 10 * li + r, spec.chirp, band, resolution)
+    jobs = [(plant_path, name, float(q), SEED_OFFSET + spec.rig.seed * 10**6 + si * 10**4
+             + li * 100 + r, spec.chirp, band, resolution)
             for si, name in enumerate(names) for li, q in enumerate(spec.levels_n)
             for r in range(seeds)]
     n = max(1, min(workers or os.cpu_count() or 1, len(jobs)))

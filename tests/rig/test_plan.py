@@ -67,7 +67,8 @@ def test_prediction_has_one_test_per_damage_and_level_and_the_bolts_trend(tmp_pa
 
 @pytest.mark.parametrize(("edit", "seeds", "match"), [
     (("backend: sim, plant: ", "backend: ethercat, bus: "), 3, "rig.backend: expected 'sim'"),
-    (None, 1, "seeds: expected at least 2"),
+    (None, 1, "seeds: expected 2 to 100"),
+    (None, 101, "seeds: expected 2 to 100"),
 ])
 def test_bad_input_is_refused(tmp_path: Path, edit: tuple[str, str] | None, seeds: int,
                               match: str) -> None:
