@@ -1,4 +1,4 @@
-"""Physics and hardware stand-ins: the paper's model, its linear and nonlinear solutions, the rig plant.
+"""Physics and hardware stand-ins: the paper's model, its linear and nonlinear solutions, the plant.
 
 `sim` imports nothing from `rig` or `analysis`.
 """
