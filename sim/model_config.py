@@ -163,7 +163,37 @@ class ModelFile(StrictModel):
             raise ValueError("damage.connectivity and damage.damping need groups")
         if self.damage and self.damage.connectivity and self.damage.damping:
             raise ValueError("damage: give one of connectivity and damping")
+        problems = self._general_damage_problems()
+        if problems:
+            raise KeyProblems(problems)
         return self
+
+    def _general_damage_problems(self) -> list[tuple[tuple[str | int, ...], str, object]]:
+        """`damage.scale` and `damage.detach` against the structure they act on (after the
+        paper's connectivity damage, which adds DOF 3 and element 3), so they get a line too."""
+        d = self.damage
+        if d is None or (d.detach is None and not d.scale):
+            return []
+        if self.groups is not None:
+            conn = d.connectivity
+            masses = [self.groups.gamma, 1.0] + ([conn.delta] if conn else [])
+            elements = 2 + (1 if conn else 0)
+        else:
+            assert self.physical is not None
+            masses = list(self.physical.masses)
+            elements = len(masses) + len(self.physical.extra_elements)
+        problems: list[tuple[tuple[str | int, ...], str, object]] = [
+            (("damage", "scale", i, "element"), f"expected an element index in 1..{elements}",
+             sc.element) for i, sc in enumerate(d.scale) if sc.element > elements]
+        if d.detach is not None:
+            if d.detach.mass > len(masses):
+                problems.append((("damage", "detach", "mass"),
+                                 f"expected a mass index in 1..{len(masses)}", d.detach.mass))
+            elif d.detach.part_mass >= masses[d.detach.mass - 1]:
+                problems.append((("damage", "detach", "part_mass"),
+                                 f"expected less than mass {d.detach.mass} = "
+                                 f"{masses[d.detach.mass - 1]:g}", d.detach.part_mass))
+        return problems
 
 
 @dataclass(frozen=True)

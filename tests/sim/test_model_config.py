@@ -203,10 +203,29 @@ def test_whole_model_problems(tmp_path: Path, text: str, match: str) -> None:
         load_model_file(write(tmp_path, text))
 
 
-def test_nonphysical_damage_names_file_and_key(tmp_path: Path) -> None:
-    """Checked when the chain is built (after the schema): file and key, no line."""
+def test_nonphysical_damage_names_file_line_and_key(tmp_path: Path) -> None:
+    """Checked against the structure it acts on, in the schema: file, line and key."""
     text = PHYSICAL + "damage: {detach: {mass: 2, part_mass: 1.5, k: 1, c: 0}}\n"
     path = write(tmp_path, text)
-    with pytest.raises(ConfigError, match=rf"{path}: detach.part_mass: expected 0 < part_mass < "
-                                          r"masses\[2\] = 1.0, got 1.5"):
+    with pytest.raises(ConfigError, match=rf"{path}:\d+: damage.detach.part_mass: expected less "
+                                          r"than mass 2 = 1 \(got 1.5\)"):
+        load_model_file(path)
+
+
+@pytest.mark.parametrize(("damage", "match"), [
+    ("  detach: {mass: 2, part_mass: 3.0, k: 1, c: 0}\n",
+     r"m\.yaml:\d+: damage\.detach\.part_mass: expected less than mass 2 = 1 \(got 3\.0\)"),
+    ("  detach: {mass: 5, part_mass: 0.1, k: 1, c: 0}\n",
+     r"m\.yaml:\d+: damage\.detach\.mass: expected a mass index in 1\.\.2 \(got 5\)"),
+    ("  scale: [{element: 7, c_factor: 0}]\n",
+     r"m\.yaml:\d+: damage\.scale\[0\]\.element: expected an element index in 1\.\.2 \(got 7\)"),
+])
+def test_general_damage_is_checked_against_the_structure_with_a_line(tmp_path, damage, match):
+    from sim.configfile import ConfigError
+    from sim.model_config import load_model_file
+
+    path = tmp_path / "m.yaml"
+    path.write_text("name: m\ngroups: {lambda: 4, gamma: 5, alpha: 0, xi_star: 0.005}\n"
+                    "damage:\n" + damage)
+    with pytest.raises(ConfigError, match=match):
         load_model_file(path)
