@@ -121,6 +121,8 @@ class LiveHub:
         server, self.server = self.server, None
         if server is None or server.poll() is not None:
             return
+        if self.options.rrd is not None:
+            _wait_until_settled(self.options.rrd)
         server.send_signal(signal.SIGINT)
         try:
             server.wait(STOP_TIMEOUT_S)
@@ -155,6 +157,22 @@ class LiveHub:
             time.sleep(0.05)
         process.kill()
         raise HubError(f"{what}: expected to listen on {self.url} within {START_TIMEOUT_S} s")
+
+
+def _wait_until_settled(path: Path, quiet_s: float = 0.5, timeout_s: float = STOP_TIMEOUT_S
+                        ) -> None:
+    """Wait until the server has written what it received: `path` has not grown for `quiet_s`
+    (at most `timeout_s`). A stream's flush only says the server has the data; stopping the server
+    at once could leave the last messages of the last run out of the .rrd file."""
+    deadline = time.monotonic() + timeout_s
+    size, since = -1, time.monotonic()
+    while time.monotonic() < deadline:
+        now = path.stat().st_size if path.exists() else 0
+        if now != size:
+            size, since = now, time.monotonic()
+        elif time.monotonic() - since >= quiet_s:
+            return
+        time.sleep(0.05)
 
 
 @contextmanager

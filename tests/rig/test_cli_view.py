@@ -67,7 +67,7 @@ def test_a_campaign_folder_replays_every_run_into_the_documented_entities(
         for key in ("drive", "force", "displacement", "chirp_freq"):
             assert rows[entity_path(key, run_id)] == n
         for key in ("events", "live_magnitude", "welch_magnitude", "welch_phase", "progress"):
-            assert rows[entity_path(key, run_id)] >= 1
+            assert rows[entity_path(key, run_id)] >= 1, (key, run_id, dict(rows))
 
 
 def test_a_replayed_run_has_the_file_s_values(campaign: Path, tmp_path: Path) -> None:
