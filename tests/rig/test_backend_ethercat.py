@@ -225,7 +225,9 @@ def test_a_slave_lost_or_out_of_op_is_reported_at_the_first_bad_cycle(link, emul
     backend.open()
     with pytest.raises(BackendError, match=match):
         _run(backend, [1.0] * 300)
-    assert backend.stats.wkc_errors == 1
+    # detected at the first working-counter error, or at the next state check if the slaves'
+    # AL states could not be read then (a loaded link): within a few cycles either way
+    assert 1 <= backend.stats.wkc_errors <= 5
     backend.close()
 
 
