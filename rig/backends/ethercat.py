@@ -57,10 +57,9 @@ class _Signal:
 
     def __init__(self, key: str, spec: SignalSpec, slave: object, image_bytes: int,
                  position: int, image: str) -> None:
-        if spec.byte_offset + spec.size > image_bytes:
-            raise BackendError(f"signals.{key}: expected byte_offset + {spec.size} <= {image_bytes}"
-                               f" (the {image} image of slave {position}), got byte_offset "
-                               f"{spec.byte_offset}")
+        problem = spec.overflow(key, image_bytes, f"the {image} image of slave {position}")
+        if problem:
+            raise BackendError(problem)
         self.spec = spec
         self.slave = slave
         self.fmt = struct.Struct(spec.format)

@@ -59,10 +59,10 @@ class _Entry:
 
     def __init__(self, key: str, spec: SignalSpec, slave: SlaveController, image_bytes: int,
                  base: int) -> None:
-        if spec.byte_offset + spec.size > image_bytes:
-            raise BindingError(f"signals.{key}: expected byte_offset + {spec.size} <= "
-                               f"{image_bytes} (the {slave.terminal.name} image at position "
-                               f"{slave.position + 1}), got byte_offset {spec.byte_offset}")
+        problem = spec.overflow(key, image_bytes, f"the {slave.terminal.name} image at position "
+                                                  f"{slave.position + 1}")
+        if problem:
+            raise BindingError(problem)
         self.spec = spec
         self.slave = slave
         self.fmt = struct.Struct(spec.format)

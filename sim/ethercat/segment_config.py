@@ -89,6 +89,14 @@ class SignalSpec(StrictModel):
         """`struct` format of the entry."""
         return ENTRY_TYPES[self.type]
 
+    def overflow(self, key: str, image_bytes: int, where: str) -> str | None:
+        """The problem if the entry does not fit into a process image of `image_bytes`
+        (`where` names that image), else None; master and emulator raise their own errors."""
+        if self.byte_offset + self.size <= image_bytes:
+            return None
+        return (f"signals.{key}: expected byte_offset + {self.size} <= {image_bytes} ({where}), "
+                f"got byte_offset {self.byte_offset}")
+
     def count_range(self) -> tuple[int, int]:
         """The counts the entry may take: `range` or the type's range."""
         return self.range if self.range is not None else self.type_range()
