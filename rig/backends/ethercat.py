@@ -1,7 +1,9 @@
 """The EtherCAT backend: SOEM through pysoem, configured by a rig bus file (`rig.bus_config`).
 
-Bring-up (`open`): open the interface, `config_init`, compare the slaves found with the expected
-ones (a `BusMismatch` lists expected against found; the bus is set back to INIT, nothing driven),
+Bring-up (`open`): open the interface (SOEM's one raw socket made non-blocking,
+`rig.backends.soem_socket`; a second, redundant port is refused), `config_init`, compare the
+slaves found with the expected ones (a `BusMismatch` lists expected against found; the bus is
+set back to INIT, nothing driven),
 `config_map`, check the signals fit the images, SAFE_OP, process-data watchdog set on every slave
 with outputs, outputs at their safe state, one priming exchange. OP is requested on the first
 `exchange` (the loop's priming exchange), so the watchdog starts only once the loop cycles.
@@ -9,10 +11,11 @@ with outputs, outputs at their safe state, one priming exchange. OP is requested
 Per cycle (`exchange`): the drive is encoded (saturated to the DAC's range) into the DAC's output
 image before the frame is sent; `receive_processdata` waits at most `receive_timeout_us` (below
 the period); the working counter is compared with the expected one; inputs are decoded with the
-calibration, the encoder's counter unwrapped. SOEM on Linux waits in `recv` with a receive timeout
-the kernel rounds up to one tick (1-10 ms): a reply later than `receive_timeout_us` but within
-that tick is still taken (fresh data, counted in `stats.late_replies`; the loop sees the overrun
-as lateness), a later one is a lost frame. A lost frame or a working-counter error gives
+calibration, the encoder's counter unwrapped. With the socket non-blocking SOEM polls until the
+timeout: a reply later than `receive_timeout_us` is a lost frame, and a lost frame costs the
+timeout (blocking, as SOEM leaves it, `recv` slept a kernel tick, 4-11 ms measured at HZ 250).
+`stats.late_replies` counts replies taken although the exchange took longer than the timeout
+(the master descheduled during it). A lost frame or a working-counter error gives
 `ok=False` with the last good values and the count of consecutive bad cycles; more than
 `max_bad_cycles` in a row raise `BackendError`. The AL states are read beside the cycle - every
 `state_check_cycles` cycles and on a working-counter error - and a slave out of OP raises
@@ -23,10 +26,12 @@ as lateness), a later one is a lost frame. A lost frame or a working-counter err
 
 from __future__ import annotations
 
+import socket
 import struct
 import time
 
 from rig.backends.base import BackendError, BackendInfo, BusStats, Sample
+from rig.backends.soem_socket import new_ethercat_sockets, set_nonblocking
 from rig.bus_config import BusConfig, FoundSlave, SignalSpec, compare_slaves, state_text
 
 __all__ = ["BusMismatch", "BusStats", "EthercatBackend", "scan"]
@@ -71,15 +76,29 @@ def _found(master: object) -> list[FoundSlave]:
             for i, s in enumerate(master.slaves)]  # type: ignore[attr-defined]
 
 
-def scan(interface: str) -> list[FoundSlave]:
-    """The slaves on `interface` (`config_init` only: PRE_OP, nothing mapped), then INIT."""
+def _open_master(interface: str) -> object:
+    """A pysoem master opened on `interface`, its one socket non-blocking (`rig.backends.
+    soem_socket`: SOEM's receive wait then ends at its timeout, not at the next kernel tick)."""
     import pysoem
 
     master = pysoem.Master()
     try:
-        master.open(interface)
+        opened = new_ethercat_sockets(lambda: master.open(interface))
     except ConnectionError as exc:
         raise BackendError(f"EtherCAT: cannot open interface {interface!r}: {exc}") from None
+    index = socket.if_nametoindex(interface)
+    if [i for _, i in opened.values()] != [index]:
+        master.close()
+        raise BackendError(f"EtherCAT on {interface}: expected SOEM to open one EtherCAT socket, "
+                           f"on interface index {index}; found (descriptor: (inode, interface "
+                           f"index)) {opened} (a redundant second port is not supported)")
+    set_nonblocking(next(iter(opened)))
+    return master
+
+
+def scan(interface: str) -> list[FoundSlave]:
+    """The slaves on `interface` (`config_init` only: PRE_OP, nothing mapped), then INIT."""
+    master = _open_master(interface)
     try:
         n = master.config_init()
         if n > 0:
@@ -108,16 +127,10 @@ class EthercatBackend:
     # -- bring-up -----------------------------------------------------------------------------
     def open(self) -> BackendInfo:
         """Bring the bus to SAFE_OP with outputs safe and one exchange done; see the module."""
-        import pysoem
 
         if self._master is not None:
             raise BackendError("EtherCAT backend: already open")
-        master = pysoem.Master()
-        try:
-            master.open(self.interface)
-        except ConnectionError as exc:
-            raise BackendError(f"EtherCAT: cannot open interface {self.interface!r}: {exc}") \
-                from None
+        master = _open_master(self.interface)
         self._master = master
         try:
             return self._bring_up(master)

@@ -38,13 +38,22 @@ def link():
     veth_down(master)
 
 
+REALTIME = ("--realtime", "50")
+"""The emulator's default priority (SCHED_FIFO 50). The master keeps `receive_timeout_us` to the
+microsecond (rig.backends.soem_socket): an emulator descheduled for longer than that loses the
+frame, which on the loaded 2-core box happened to ~3 % of frames without it."""
+
+
 class Emulator:
-    """A `python -m sim.ethercat` subprocess and its JSON-lines events. OpenBLAS runs on one
-    thread: its worker threads do not share the emulator's SCHED_FIFO priority, and a plant step
-    waiting for a preempted worker took up to 170 ms on the loaded 2-core box."""
+    """A `python -m sim.ethercat` subprocess and its JSON-lines events, at `REALTIME` unless the
+    arguments give `--realtime`. OpenBLAS runs on one thread: its worker threads do not share the
+    emulator's SCHED_FIFO priority, and a plant step waiting for a preempted worker took up to
+    170 ms on the loaded 2-core box."""
 
     def __init__(self, interface: str, bus: Path, events: Path, *args: str) -> None:
         self.events_path = events
+        if "--realtime" not in args:
+            args = (*args, *REALTIME)
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "sim.ethercat", "--iface", interface, "--bus", str(bus),
              "--events", str(events), *args], cwd=ROOT, stderr=subprocess.PIPE, text=True,

@@ -10,14 +10,19 @@ force, seen by the master one cycle later.
 from __future__ import annotations
 
 import signal
+import socket
+import statistics
+import struct
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 
 from rig.backends.base import BackendError
 from rig.backends.ethercat import BusMismatch, EthercatBackend
+from rig.backends.soem_socket import new_ethercat_sockets, set_nonblocking
 from rig.bus_config import FoundSlave, compare_slaves, load_bus
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -196,20 +201,71 @@ def test_more_consecutive_bad_cycles_than_allowed_end_the_run(link, emulate):
     assert _states(events, 4)[-1] == "INIT" and events[-1]["drive_v"] == 0.0
 
 
-@pytest.mark.parametrize("delay_us", [2000, 30000])
-def test_late_replies_are_counted_and_the_run_goes_on(link, emulate, delay_us):
-    # SOEM takes a reply within its kernel-tick receive wait (late) and loses a later one
+def _paced(backend: EthercatBackend, n: int, period_s: float = 1e-3) -> list[float]:
+    """`n` exchanges at 1 V, one per `period_s` as the loop paces them; wall time of each, s."""
+    times = []
+    t_next = time.perf_counter()
+    for _ in range(n):
+        t0 = time.perf_counter()
+        backend.exchange(1.0)
+        times.append(time.perf_counter() - t0)
+        t_next += period_s
+        time.sleep(max(0.0, t_next - time.perf_counter()))
+    return times
+
+
+@pytest.mark.parametrize("delay_us, lost", [(200, False), (3000, True)])
+def test_a_late_reply_is_taken_within_the_receive_timeout_and_lost_after_it(link, emulate,
+                                                                           delay_us, lost):
     emu = emulate(REFERENCE, "--fault", f"late:delay_us={delay_us},at=100,count=1")
     backend = _backend(link)
     backend.open()
-    rows = _run(backend, [1.0] * 300)
+    _paced(backend, 300)
     backend.close()
     st = backend.stats
-    assert 1 <= st.late_replies + st.lost_frames and st.lost_frames < 10
-    if delay_us > 20000:  # longer than any kernel tick (HZ >= 100)
-        assert st.lost_frames >= 1
-    assert rows[-1][3]
+    if lost:  # the frames sent while the emulator sleeps 3 ms come back late too: a few lost
+        assert 1 <= st.lost_frames <= 6, st
+    else:     # 200 us + the round trip is within receive_timeout_us (700 us)
+        assert st.lost_frames == 0, st
     assert emu.stop()[-1]["late"] == 1
+
+
+def _kernel_wait_s() -> float:
+    """Median time of an empty `recv` on a packet socket with SOEM's 1 us SO_RCVTIMEO, s."""
+    sock = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(0x88B5))  # unused type
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, struct.pack("ll", 0, 1))
+        waits = []
+        for _ in range(5):
+            t0 = time.perf_counter()
+            with pytest.raises(BlockingIOError):
+                sock.recv(64)
+            waits.append(time.perf_counter() - t0)
+        return statistics.median(waits)
+    finally:
+        sock.close()
+
+
+def test_a_lost_frame_costs_the_receive_timeout_not_a_kernel_tick(link, emulate):
+    # SOEM's socket is non-blocking (rig.backends.soem_socket): its receive loop polls until
+    # receive_timeout_us. The same master with the socket made blocking again (SOEM's own
+    # setting, SO_RCVTIMEO 1 us) waits a kernel tick in recv instead: compared in one run.
+    # 20 lost frames in each half, 5 in a row at most (max_bad_cycles = 10)
+    windows = [*range(60, 180, 30), *range(260, 380, 30)]
+    emulate(REFERENCE, *(a for at in windows for a in ("--fault", f"lose:at={at},count=5")))
+    backend = _backend(link)
+    timeout_s = backend.config.receive_timeout_us * 1e-6
+    (fd,) = new_ethercat_sockets(backend.open)
+    patched = _paced(backend, 200)
+    n_patched = backend.stats.lost_frames
+    set_nonblocking(fd, False)
+    unpatched = _paced(backend, 200)
+    backend.close()
+    assert n_patched >= 20 and backend.stats.lost_frames - n_patched >= 20  # load: a few more
+    # the 20 lost frames are the slowest exchanges of each half
+    fast, slow = sorted(patched)[-20:], sorted(unpatched)[-20:]
+    assert timeout_s <= statistics.median(fast) < timeout_s + 1e-3, fast
+    assert statistics.median(slow) >= 0.9 * _kernel_wait_s(), slow
 
 
 @pytest.mark.parametrize("fault, match", [
