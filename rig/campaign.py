@@ -8,10 +8,15 @@ structure up before each scenario.
 
 Ctrl-C: the run in progress ramps its drive to zero and is recorded as aborted; no other run
 starts.
+
+Progress: every run also feeds a lossy `rig.run_progress.ProgressSink`, whose updates reach
+`report("progress", ...)` through a bounded queue and a relay thread (`rig.run_progress`): a
+`report` that blocks on them never holds up a run.
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import os
 import queue
@@ -31,6 +36,7 @@ from rig.excitation import Excitation, learn_profile
 from rig.loop import run_once
 from rig.manifest import CampaignFolder, PlannedRun, campaign_identity, plan_runs
 from rig.recorder import Recorder
+from rig.run_progress import QUEUE_SIZE, ProgressSink, Relay, RunProgress, post_to
 from rig.sinks import Sink
 
 __all__ = ["RunSummary", "Selection", "run_campaign"]
@@ -102,14 +108,17 @@ def make_backend(campaign: Campaign, run: PlannedRun) -> tuple[Backend, float]:
     return EthercatBackend(bus, interface=rig.interface), bus.cycle_s
 
 
-SinkFactory = Callable[[PlannedRun], Sequence[Sink]]
-"""Builds the extra (lossy) sinks of a run, e.g. the live view; must pickle (worker processes)."""
+SinkFactory = Callable[[PlannedRun, Path], Sequence[Sink]]
+"""Builds the extra (lossy) sinks of a run (given the run and its file), e.g. the live view; must
+pickle (worker processes)."""
 
 
 def execute_run(campaign: Campaign, folder: CampaignFolder, run: PlannedRun, *,
-                realtime: bool, sinks: SinkFactory | None = None) -> RunSummary:
+                realtime: bool, sinks: SinkFactory | None = None,
+                progress: Callable[[RunProgress], None] | None = None) -> RunSummary:
     """One run: backend, excitation (with the level's learned profile), recorder, extra sinks,
-    loop; then the control quality and the updated profile."""
+    loop; then the control quality and the updated profile. `progress` (non-blocking) gets the
+    run's `RunProgress` a few times a second."""
     spec = campaign.spec
     folder.set_aside(run)
     profile_path = folder.feedforward_path(run)
@@ -125,9 +134,12 @@ def execute_run(campaign: Campaign, folder: CampaignFolder, run: PlannedRun, *,
         "seed": run_seed(spec.rig.seed, run) if spec.rig.backend == "sim" else -1,
         "friction_force_n": spec.friction_force_n or float("nan"),
         "damaged": _truth(campaign, run.scenario), "feedforward": profile is not None})
+    extra = list(sinks(run, path)) if sinks else []
+    if progress is not None:
+        extra.append(ProgressSink(run.run_id, excitation, progress))
     t0 = time.monotonic()
     result = run_once(backend, excitation, recorder, limits=spec.limits, realtime=realtime,
-                      ramp_s=spec.ramp_s, sinks=sinks(run) if sinks else ())
+                      ramp_s=spec.ramp_s, sinks=extra)
     seconds = time.monotonic() - t0
     if result.status == "complete" and learning:
         data = read_run(path)
@@ -150,11 +162,12 @@ def _truth(campaign: Campaign, scenario: str) -> str:
 
 _events: Any = None
 _stop: Any = None
+_post: Callable[[RunProgress], None] | None = None
 
 
-def _init_worker(events: Any, stop: Any) -> None:
-    global _events, _stop
-    _events, _stop = events, stop
+def _init_worker(events: Any, stop: Any, updates: Any) -> None:
+    global _events, _stop, _post
+    _events, _stop, _post = events, stop, post_to(updates)
 
 
 def _run_group(campaign_path: str, root: str, identity: str, runs: list[PlannedRun],
@@ -168,7 +181,7 @@ def _run_group(campaign_path: str, root: str, identity: str, runs: list[PlannedR
         if _stop.is_set():
             return
         _events.put(("start", run.run_id))
-        summary = execute_run(campaign, folder, run, realtime=False, sinks=sinks)
+        summary = execute_run(campaign, folder, run, realtime=False, sinks=sinks, progress=_post)
         _events.put(("end", summary))
         if summary.status.startswith("aborted"):
             if "interrupt" in summary.status:
@@ -184,7 +197,9 @@ def run_campaign(campaign: Campaign, *, out: Path | None, selection: Selection, 
 
     `confirm(instruction)` asks the operator to set a scenario up (real hardware only; False stops);
     `report(kind, payload)` receives progress: ("plan", list of runs to do), ("start", run_id),
-    ("end", RunSummary). `sinks` adds lossy sinks to every run (the live view).
+    ("end", RunSummary) on this thread, and ("progress", `RunProgress`) a few times a second per
+    running run on another one (so it must be thread-safe). `sinks` adds lossy sinks to every
+    run (the live view).
     """
     root = out or campaign.output
     identity = campaign_identity(campaign.spec.name, campaign.text)
@@ -199,16 +214,18 @@ def run_campaign(campaign: Campaign, *, out: Path | None, selection: Selection, 
         summaries = _run_parallel(campaign, folder, todo, report, workers or os.cpu_count() or 2,
                                   sinks)
     else:
-        summaries = _run_serial(campaign, folder, todo, realtime, simulated, confirm, report,
-                                sinks)
+        updates: queue.Queue[RunProgress] = queue.Queue(QUEUE_SIZE)
+        with contextlib.closing(Relay(updates, report)):
+            summaries = _run_serial(campaign, folder, todo, realtime, simulated, confirm, report,
+                                    sinks, post_to(updates))
     folder.write_manifest(plan)
     return summaries
 
 
 def _run_serial(campaign: Campaign, folder: CampaignFolder, todo: list[PlannedRun],
                 realtime: bool, simulated: bool, confirm: Callable[[str], bool],
-                report: Callable[[str, object], None], sinks: SinkFactory | None
-                ) -> list[RunSummary]:
+                report: Callable[[str, object], None], sinks: SinkFactory | None,
+                progress: Callable[[RunProgress], None]) -> list[RunSummary]:
     summaries: list[RunSummary] = []
     scenario = None
     for run in todo:
@@ -220,7 +237,8 @@ def _run_serial(campaign: Campaign, folder: CampaignFolder, todo: list[PlannedRu
             time.sleep(campaign.spec.settle_s)   # the structure comes to rest between runs
         scenario = run.scenario
         report("start", run.run_id)
-        summary = execute_run(campaign, folder, run, realtime=realtime, sinks=sinks)
+        summary = execute_run(campaign, folder, run, realtime=realtime, sinks=sinks,
+                              progress=progress)
         summaries.append(summary)
         report("end", summary)
         if "interrupt" in summary.status:
@@ -235,10 +253,11 @@ def _run_parallel(campaign: Campaign, folder: CampaignFolder, todo: list[Planned
     for run in todo:
         groups.setdefault((run.scenario, run.level_index), []).append(run)
     ctx = mp.get_context("spawn")
-    events, stop = ctx.Queue(), ctx.Event()
+    events, stop, updates = ctx.Queue(), ctx.Event(), ctx.Queue(QUEUE_SIZE)
     summaries: list[RunSummary] = []
-    with ProcessPoolExecutor(min(workers, len(groups)), mp_context=ctx,
-                             initializer=_init_worker, initargs=(events, stop)) as pool:
+    with contextlib.closing(Relay(updates, report)), ProcessPoolExecutor(
+            min(workers, len(groups)), mp_context=ctx, initializer=_init_worker,
+            initargs=(events, stop, updates)) as pool:
         futures = [pool.submit(_run_group, str(campaign.path.resolve()), str(folder.root),
                                folder.identity, runs, sinks) for runs in groups.values()]
         pending = set(futures)

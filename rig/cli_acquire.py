@@ -6,11 +6,14 @@ Exit codes: 0 every run complete, 1 an unexpected failure, 2 bad input (nothing 
 
 from __future__ import annotations
 
+import math
+import shutil
 import sys
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, cast
+from typing import TYPE_CHECKING, Annotated, TextIO, cast
 
 import typer
 
@@ -18,6 +21,8 @@ from rig.cli_common import MultiValueCommand, input_errors
 
 if TYPE_CHECKING:
     from rig.campaign import RunSummary
+    from rig.manifest import PlannedRun
+    from rig.run_progress import RunProgress
 
 __all__ = ["acquire"]
 
@@ -26,44 +31,102 @@ EXIT_INTERRUPTED = 130
 
 
 class Progress:
-    """Progress on stderr: a line per run (one redrawn line on a terminal), ETA from runs done."""
+    """Progress on stderr (or `stream`). On a terminal: one redrawn line with runs done / total,
+    the ETA and, per running run, its scenario, level (N and index / `levels_total`), repetition
+    (k / `repetitions`), share done, chirp frequency and the control error so far (max |dB|).
+    Elsewhere: one line per finished run. Thread-safe: the ("progress", RunProgress) reports come
+    from another thread.
+    """
 
-    def __init__(self) -> None:
+    def __init__(self, levels_total: int, repetitions: int, *, stream: TextIO | None = None,
+                 tty: bool | None = None, width: int | None = None) -> None:
+        self.levels_total, self.repetitions = levels_total, repetitions
+        self.stream = stream or sys.stderr
+        self.tty = self.stream.isatty() if tty is None else tty
+        self.width = width or shutil.get_terminal_size((160, 24)).columns - 1
         self.total = 0
         self.done = 0
         self.t0 = time.monotonic()
-        self.tty = sys.stderr.isatty()
-        self.running: list[str] = []
-        self.last_error = ""
+        self.plan: dict[str, PlannedRun] = {}
+        self.running: dict[str, RunProgress | None] = {}   # run_id -> its latest update
+        self.line = ""
+        self._lock = threading.Lock()
 
     def __call__(self, kind: str, payload: object) -> None:
+        with self._lock:
+            self._report(kind, payload)
+
+    def _report(self, kind: str, payload: object) -> None:
         if kind == "plan":
-            self.total = len(cast("list[object]", payload))
-            typer.echo(f"{self.total} run(s) to do", err=True)
+            runs = cast("list[PlannedRun]", payload)
+            self.total, self.plan = len(runs), {r.run_id: r for r in runs}
+            self._write(f"{self.total} run(s) to do\n")
             return
         if kind == "start":
-            self.running.append(str(payload))
+            self.running[str(payload)] = None
+        elif kind == "progress":
+            update = cast("RunProgress", payload)
+            if update.run_id not in self.running:   # late, after the run's end
+                return
+            self.running[update.run_id] = update
         else:
             s = cast("RunSummary", payload)
             self.done += 1
-            self.running = [r for r in self.running if r != s.run_id]
-            self.last_error = f"control {s.max_error_db:.2f} dB max / {s.rms_error_db:.2f} dB rms"
+            self.running.pop(s.run_id, None)
             if not self.tty:
-                typer.echo(f"[{self.done}/{self.total}] {s.run_id}: {s.status} "
-                           f"({s.seconds:.1f} s, {self.last_error})", err=True)
+                self._write(f"[{self.done}/{self.total}] {s.run_id}: {s.status} "
+                            f"({self._where(s.run_id)}, {s.seconds:.1f} s, control "
+                            f"{s.max_error_db:.2f} dB max / {s.rms_error_db:.2f} dB rms)\n")
         if self.tty:
-            elapsed = time.monotonic() - self.t0
-            eta = elapsed / self.done * (self.total - self.done) if self.done else float("nan")
-            width = 24
-            filled = round(width * self.done / max(self.total, 1))
-            line = (f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} "
-                    f"ETA {eta:5.0f} s  now: {', '.join(self.running) or '-'}  {self.last_error}")
-            sys.stderr.write(line[:160].ljust(160))
-            sys.stderr.flush()
+            self.line = self._line()
+            self._write("\r" + self.line[:self.width].ljust(self.width))
+
+    def _where(self, run_id: str) -> str:
+        """`level 5 N 3/7, repetition 2/15` (the run id alone if it is not in the plan)."""
+        run = self.plan.get(run_id)
+        if run is None:
+            return run_id
+        return (f"level {run.level_n:g} N {run.level_index}/{self.levels_total}, "
+                f"repetition {run.repetition}/{self.repetitions}")
+
+    def _line(self) -> str:
+        """The terminal's line: bar, counts, ETA, then each running run."""
+        progress = self.done + sum(u.fraction for u in self.running.values() if u is not None)
+        elapsed = time.monotonic() - self.t0
+        eta = _duration(elapsed / progress * (self.total - progress)) if progress > 0 else "-"
+        width = 20
+        filled = round(width * self.done / max(self.total, 1))
+        parts = [f"[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} ETA {eta}"]
+        for run_id, update in self.running.items():
+            run = self.plan.get(run_id)
+            name = (f"{run.scenario} {self._where(run_id)}" if run is not None else run_id)
+            if update is None:
+                parts.append(f"{name} starting")
+                continue
+            error = ("-" if math.isnan(update.max_error_db)
+                     else f"{update.max_error_db:.2f} dB max")
+            parts.append(f"{name} {100 * update.fraction:.0f} % ({update.freq_hz:.1f} Hz), "
+                         f"control {error}")
+        return " | ".join(parts)
+
+    def _write(self, text: str) -> None:
+        self.stream.write(text)
+        self.stream.flush()
 
     def close(self) -> None:
-        if self.tty:
-            sys.stderr.write("\n")
+        with self._lock:
+            if self.tty:
+                self._write("\n")
+
+
+def _duration(seconds: float) -> str:
+    """`42 s`, `12 min 05 s`, `3 h 07 min`."""
+    s = round(seconds)
+    if s < 60:
+        return f"{s} s"
+    if s < 3600:
+        return f"{s // 60} min {s % 60:02d} s"
+    return f"{s // 3600} h {s % 3600 // 60:02d} min"
 
 
 def _confirm(yes: bool) -> Callable[[str], bool]:
@@ -115,7 +178,8 @@ def acquire(
     with input_errors():
         campaign = load_campaign(campaign_file)
         selection = Selection(scenario or None, levels or None, repetitions)
-        progress = Progress()
+        progress = Progress(len(campaign.spec.levels_n),
+                            selection.repetitions or campaign.spec.repetitions)
         live = HubOptions(view=can_spawn_viewer() if view is None else view, rrd=rrd,
                           serve=serve, bind=bind)
         try:
