@@ -1,7 +1,8 @@
 """The outputs of `rig analyze`: a self-contained HTML report and a JSON summary of a `StudyResult`.
 
 `write_html(result, path)`: one file, figures embedded as PNG data URIs (no other file, no network),
-sections: status and problems, decisions (table and error figure), FRFs per scenario (Fig. 15 of
+sections: status and problems, decisions (table and error figure), with a plan (`analysis.planned`)
+the predicted beside the measured decisions and their agreement, FRFs per scenario (Fig. 15 of
 the paper: safe against damaged with the +-sigma band), coherence, control and data quality per run,
 settings, configuration and software versions.
 
@@ -12,7 +13,10 @@ settings, configuration and software versions.
   coherence, spread (std over repetitions, in `spread_kind` units), repetitions, run_ids,
   left_out}}};
 - `false_alarm_tests`, `confusion` (null unless every scenario's truth is known), `runs` (data
-  quality per run), `problems`, `partial`, `settings`, `software`, `units`.
+  quality per run), `problems`, `partial`, `settings`, `software`, `units`;
+- `plan` (null without one): {file, seeds, compared, agree, warnings, rows: [{scenario, level_n,
+  beta, predicted, measured (each {error, error_eq27, detected, threshold, repetitions} or null),
+  agree (null where a side is missing)}]}.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ import numpy as np
 
 from analysis import report_figures as figures
 from analysis.damage import Detection, LevelFrf
+from analysis.planned import PlanComparison, decision_text, number_text
 from analysis.study import StudyResult
 
 __all__ = ["summary", "write_html", "write_json"]
@@ -37,7 +42,7 @@ UNITS = {"frequency": "Hz", "magnitude": "m/N", "phase": "rad", "level_n": "N", 
          "error": "1", "threshold": "1", "error_eq27": "m/N (dB for spread 'db')"}
 
 
-def summary(result: StudyResult) -> dict[str, Any]:
+def summary(result: StudyResult, plan: PlanComparison | None = None) -> dict[str, Any]:
     """The JSON summary of the module docstring (plain lists, dicts, numbers, strings)."""
     return _plain({
         "partial": result.partial,
@@ -52,12 +57,14 @@ def summary(result: StudyResult) -> dict[str, Any]:
         "settings": _settings(result),
         "software": result.software,
         "units": UNITS,
+        "plan": None if plan is None else plan.summary(),
     })
 
 
-def write_json(result: StudyResult, path: str | Path) -> None:
-    """Write `summary(result)` to `path` (strict JSON)."""
-    Path(path).write_text(json.dumps(summary(result), indent=1, allow_nan=False) + "\n")
+def write_json(result: StudyResult, path: str | Path, plan: PlanComparison | None = None
+               ) -> None:
+    """Write `summary(result, plan)` to `path` (strict JSON)."""
+    Path(path).write_text(json.dumps(summary(result, plan), indent=1, allow_nan=False) + "\n")
 
 
 def _level_json(level: LevelFrf) -> dict[str, Any]:
@@ -115,12 +122,12 @@ td.l{text-align:left}.bad{color:#b00}.ok{color:#070}img{max-width:100%}pre{backg
 padding:1em;font-size:0.8em;overflow:auto}"""
 
 
-def write_html(result: StudyResult, path: str | Path) -> None:
+def write_html(result: StudyResult, path: str | Path, plan: PlanComparison | None = None) -> None:
     """Write the self-contained report of the module docstring to `path`."""
-    Path(path).write_text(render_html(result), encoding="utf-8")
+    Path(path).write_text(render_html(result, plan), encoding="utf-8")
 
 
-def render_html(result: StudyResult) -> str:
+def render_html(result: StudyResult, plan: PlanComparison | None = None) -> str:
     """The report as one HTML string."""
     parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>rig analyze: "
              f"{_e(result.root)}</title><style>{STYLE}</style></head><body>",
@@ -128,6 +135,8 @@ def render_html(result: StudyResult) -> str:
              "<h2>Decisions</h2>", _decisions(result)]
     if result.detections or result.false_alarm_tests:
         parts.append(_figure(figures.error_figure(result), "error against level and beta"))
+    if plan is not None:
+        parts += ["<h2>Predicted (rig plan) beside measured</h2>", _plan(plan)]
     parts.append("<h2>FRFs per scenario</h2>")
     for scenario in result.levels:
         parts += [f"<h3>{_e(scenario)}</h3>", _figure(figures.frf_figure(result, scenario),
@@ -176,6 +185,31 @@ def _decisions(result: StudyResult) -> str:
     if result.confusion is not None:
         out += "<p>Against the known truth:</p>" + _pairs(result.confusion)
     return out
+
+
+def _plan(plan: PlanComparison) -> str:
+    """The table of predicted beside measured decisions, the agreement, the plan's warnings."""
+    warnings = "".join(f"<li>{_e(w)}</li>" for w in plan.warnings)
+    out = f"<ul class='bad'>{warnings}</ul>" if warnings else ""
+    if not plan.rows:
+        return out + f"<p>No comparison: the plan {_e(plan.path)} was not used.</p>"
+    head = ("<tr><th rowspan='2'>scenario</th><th rowspan='2'>Q0 (N)</th><th rowspan='2'>beta"
+            "</th><th colspan='2'>eps (Eq. 28)</th><th colspan='2'>band error, Eq. 27 (m/N)</th>"
+            "<th colspan='2'>decision</th><th rowspan='2'>agree</th></tr><tr>"
+            + "<th>predicted</th><th>measured</th>" * 3 + "</tr>")
+    body = ""
+    for r in plan.rows:
+        p, m = r.predicted, r.measured
+        agree = "-" if r.agree is None else "yes" if r.agree else "NO"
+        cells = "".join(f"<td>{number_text(v)}</td>" for v in (
+            r.beta, p and p.error, m and m.error, p and p.error_eq27, m and m.error_eq27))
+        body += (f"<tr><td class='l'>{_e(r.scenario)}</td><td>{r.level_n:g}</td>{cells}"
+                 + "".join(f"<td class='l {'bad' if d and d.detected else 'ok'}'>"
+                           f"{decision_text(d)}</td>" for d in (p, m))
+                 + f"<td class='{'bad' if r.agree is False else 'ok'}'>{agree}</td></tr>")
+    return (out + f"<p>Predicted by <code>rig plan</code> ({_e(plan.path)}) from the plant model "
+            f"alone, before the runs: <b>{_e(plan.agreement())}</b>.</p>"
+            f"<table>{head}{body}</table>")
 
 
 def _runs_table(result: StudyResult) -> str:

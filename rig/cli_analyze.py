@@ -2,13 +2,17 @@
 
 Reads every run file below DATA_DIR (a campaign folder or any folder of run files), writes
 `OUT/report.html` (default OUT: DATA_DIR/analysis), and on request `--json` and `--uff`; prints the
-decisions. Problems (a corrupt or incomplete file, NaNs, a missing reference, differing sample
+decisions. With a prediction of `rig plan` (DATA_DIR/plan.json, or `--plan FILE`) the report and
+the terminal set it beside the measurement per damaged scenario and level (`analysis.planned`).
+Problems (a corrupt or incomplete file, NaNs, a missing reference, differing sample
 rates or bands, fewer than 2 repetitions) are printed on stderr naming the file and run; the rest
 is analysed.
 
 Exit codes: 0 complete result; 1 an unexpected failure; 2 bad input, nothing written (no such
-folder, no run files, a bad option, no usable run at all); 3 partial result: the outputs are
-written but some runs, levels or comparisons were left out (listed on stderr and in the report).
+folder, no run files, a bad option, no usable run at all, a `--plan` file unreadable or of another
+campaign); 3 partial result: the outputs are written but some runs, levels or comparisons were
+left out (listed on stderr and in the report).
+A found DATA_DIR/plan.json that is unreadable or of another campaign is a warning, not a problem.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import typer
 from rig.cli_common import JsonOption, fail, input_errors
 
 if TYPE_CHECKING:
+    from analysis.planned import PlanComparison
     from analysis.study import StudyResult
 
 __all__ = ["EXIT_PARTIAL", "analyze", "register"]
@@ -70,6 +75,10 @@ def analyze(
         workers: Annotated[int | None, typer.Option(
             "--workers", help="Processes reading runs (default: one per core).",
             show_default=False)] = None,
+        plan: Annotated[Path | None, typer.Option(
+            "--plan", help="rig plan's prediction to set beside the measurement (default: "
+                           "DATA_DIR/plan.json if there).", dir_okay=False, show_default=False)
+        ] = None,
 ) -> None:
     """Analyse recorded runs: FRF per scenario and level, damage z-test of Eq. (28), report."""
     with input_errors():
@@ -93,8 +102,9 @@ def analyze(
         result = run_study(data, StudyOptions(
             reference=reference, confidence=confidence, spread=spread,  # type: ignore[arg-type]
             sigma=sigma, friction_force_n=friction_force))  # type: ignore[arg-type]
-        _write(result, out or Path(data_dir) / "analysis", json, uff)
-    _print(result)
+        comparison = _plan(result, Path(data_dir), plan)
+        _write(result, comparison, out or Path(data_dir) / "analysis", json, uff)
+    _print(result, comparison)
     if result.partial:
         raise typer.Exit(EXIT_PARTIAL)
 
@@ -105,14 +115,37 @@ def _choice(option: str, value: str, allowed: tuple[str, ...]) -> None:
                                  param_hint=f"'{option}'")
 
 
-def _write(result: StudyResult, out: Path, json_path: Path | None, uff_path: Path | None) -> None:
+def _plan(result: StudyResult, data_dir: Path, path: Path | None) -> PlanComparison | None:
+    """The plan beside the result: `--plan` must be good (else exit 2); a found one may fail."""
+    import json
+
+    from analysis.planned import PLAN_FILE, PlanComparison, PlanFileError, compare, read_plan
+    from rig.manifest import MANIFEST
+
+    try:
+        identity = json.loads((data_dir / MANIFEST).read_text()).get("identity")
+    except (OSError, ValueError, AttributeError):
+        identity = None  # no manifest (a folder of run files): the names are checked
+    if path is not None:
+        return compare(read_plan(path), result, identity)
+    found = data_dir / PLAN_FILE
+    if not found.exists():
+        return None
+    try:
+        return compare(read_plan(found), result, identity)
+    except PlanFileError as exc:
+        return PlanComparison(found, None, [], [f"{exc} (the report goes on without it)"])
+
+
+def _write(result: StudyResult, comparison: PlanComparison | None, out: Path,
+           json_path: Path | None, uff_path: Path | None) -> None:
     from analysis.report import write_html, write_json
 
     out.mkdir(parents=True, exist_ok=True)
     written = [out / "report.html"]
-    write_html(result, written[0])
+    write_html(result, written[0], comparison)
     if json_path is not None:
-        write_json(result, json_path)
+        write_json(result, json_path, comparison)
         written.append(json_path)
     if uff_path is not None:
         from analysis.uff import write_uff
@@ -124,10 +157,12 @@ def _write(result: StudyResult, out: Path, json_path: Path | None, uff_path: Pat
         typer.echo(f"wrote {path}", err=True)
 
 
-def _print(result: StudyResult) -> None:
-    """Problems on stderr; the decisions table on stdout."""
+def _print(result: StudyResult, comparison: PlanComparison | None) -> None:
+    """Problems and plan warnings on stderr; the decisions (and the plan's) on stdout."""
     for problem in result.problems:
         typer.echo(f"problem: {problem}", err=True)
+    for warning in comparison.warnings if comparison else []:
+        typer.echo(f"warning: {warning}", err=True)
     used = sum(r.used for r in result.runs)
     typer.echo(f"{used} of {len(result.runs)} runs used; reference {result.reference!r}; band "
                f"{result.band_hz[0]:g}-{result.band_hz[1]:g} Hz; z = {result.threshold:.3f}")
@@ -144,8 +179,27 @@ def _print(result: StudyResult) -> None:
         typer.echo(f"truth known: {c['detected']} detected, {c['missed']} missed, "
                    f"{c['false_alarms']} false alarms, {c['correct_rejections']} correct "
                    f"rejections")
+    if comparison is not None and comparison.rows:
+        _print_plan(comparison)
     typer.echo("result: " + ("PARTIAL (see the problems above)" if result.partial
                              else "complete"))
+
+
+def _print_plan(comparison: PlanComparison) -> None:
+    """Predicted (rig plan) beside measured, one row per damaged scenario and level."""
+    from analysis.planned import decision_text, number_text
+
+    typer.echo(f"predicted ({comparison.path}, {comparison.seeds} seeds) beside measured:")
+    typer.echo(f"{'scenario':<16} {'Q0 N':>7} {'beta':>7} {'eps plan':>9} {'eps meas':>9} "
+               f"{'err plan':>9} {'err meas':>9} {'plan':<13} {'measured':<13} agree")
+    for r in comparison.rows:
+        p, m = r.predicted, r.measured
+        typer.echo(f"{r.scenario:<16} {r.level_n:7g} {number_text(r.beta):>7} "
+                   f"{number_text(p and p.error):>9} {number_text(m and m.error):>9} "
+                   f"{number_text(p and p.error_eq27):>9} {number_text(m and m.error_eq27):>9} "
+                   f"{decision_text(p):<13} {decision_text(m):<13} "
+                   f"{'-' if r.agree is None else 'yes' if r.agree else 'NO'}")
+    typer.echo(comparison.agreement())
 
 
 def register(app: typer.Typer) -> None:

@@ -4,6 +4,7 @@ Layout (documented in docs/campaign-folder.md)::
 
     OUT/
       manifest.json              campaign identity, the planned runs, the state of each
+      plan.json                  `rig plan`'s prediction (optional; may come before the runs)
       campaign.yaml              the resolved campaign configuration (as run)
       runs/<scenario>/L<i>-<Q0>N/rep<r>.h5    one HDF5 file per run
       feedforward/<scenario>/L<i>-<Q0>N.json  drive profiles learned per level
@@ -24,9 +25,10 @@ from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-__all__ = ["CampaignFolder", "FolderError", "PlannedRun", "plan_runs"]
+__all__ = ["CampaignFolder", "FolderError", "PlannedRun", "check_plan_folder", "plan_runs"]
 
 MANIFEST = "manifest.json"
+PLAN = "plan.json"   # analysis.planned.PLAN_FILE: a folder holding only it takes its campaign
 MANIFEST_VERSION = 1
 
 
@@ -113,9 +115,8 @@ class CampaignFolder:
             if done and not resume:
                 raise FolderError(f"{self.root}: {len(done)} run(s) of this campaign are complete; "
                                   "pass --resume to continue it, or choose another --out")
-        elif self.root.exists() and any(self.root.iterdir()):
-            raise FolderError(f"{self.root}: not empty and not a campaign folder; "
-                              "choose another --out")
+        else:
+            check_plan_folder(self.root, self.identity.rsplit(":", 1)[0])
         self.root.mkdir(parents=True, exist_ok=True)
         (self.root / "campaign.yaml").write_text(config_yaml)
         todo = [r for r in plan if not self.complete(r)]
@@ -145,3 +146,30 @@ class CampaignFolder:
         tmp = self.root / (MANIFEST + ".tmp")
         tmp.write_text(json.dumps(body, indent=1))
         os.replace(tmp, self.root / MANIFEST)
+
+
+def check_plan_folder(root: Path, name: str) -> None:
+    """Refuse a folder without a manifest for campaign `name` unless it is empty or holds only a
+    plan (`PLAN`) of that campaign; a folder with a manifest of another campaign is refused."""
+    manifest, plan = root / MANIFEST, root / PLAN
+    if manifest.exists():
+        try:
+            owner = str(json.loads(manifest.read_text()).get("identity")).rsplit(":", 1)[0]
+        except (OSError, json.JSONDecodeError, AttributeError) as exc:
+            raise FolderError(f"{manifest}: unreadable manifest ({exc}); choose another "
+                              "folder") from None
+        if owner != name:
+            raise FolderError(f"{root}: holds campaign {owner!r}, this one is {name!r}; "
+                              "choose another folder")
+        return
+    if root.exists() and any(p.name != PLAN for p in root.iterdir()):
+        raise FolderError(f"{root}: not empty and not a campaign folder; choose another --out")
+    if plan.exists():
+        try:
+            owner = json.loads(plan.read_text())["campaign"]["name"]
+        except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
+            raise FolderError(f"{plan}: unreadable plan ({exc!r}); remove it or choose another "
+                              "--out") from None
+        if owner != name:
+            raise FolderError(f"{root}: holds a plan of campaign {owner!r}, this one is "
+                              f"{name!r}; choose another --out")

@@ -103,3 +103,66 @@ def test_bad_input_exits_2_with_a_message(copy: Path, tmp_path: Path, args: list
     assert result.exit_code == EXIT_INPUT, result.output
     assert match in " ".join(result.stderr.replace("│", " ").split()), result.stderr
     assert not (copy / "analysis").exists()
+
+
+def _plan(path: Path, name: str = "fake", detected: bool = False) -> Path:
+    """A plan of the module's campaign predicting 'cracked' at 4 N (eps 2.5 or 7)."""
+    from analysis.damage import Detection
+    from analysis.planned import plan_document, write_plan
+
+    eps = 7.0 if detected else 2.5
+    write_plan(plan_document([Detection("cracked", 4.0, 0.25, eps, 3.0, detected, 3, 3, 1e-5)],
+                             seeds=3, threshold=3.0, confidence=0.9973, band_hz=(1.0, 7.0),
+                             name=name, identity=f"{name}:x", scenarios=["safe", "cracked"],
+                             reference="safe", levels_n=[4.0]), path)
+    return path
+
+
+def test_a_plan_in_the_folder_is_set_beside_the_measurement(copy: Path, tmp_path: Path) -> None:
+    _plan(copy / "plan.json")
+    result = run(str(copy), "--json", str(tmp_path / "s.json"))
+    assert result.exit_code == 0, result.output
+    row = next(line.split() for line in result.stdout.splitlines()
+               if line.startswith("cracked") and "2.5" in line)
+    assert row[:4] == ["cracked", "4", "0.25", "2.5"] and row[-4:] == ["not", "detected",
+                                                                        "DETECTED", "NO"]
+    assert "plan and measurement agree on 0 of 1 decisions" in result.stdout
+    plan = json.loads((tmp_path / "s.json").read_text())["plan"]
+    assert (plan["compared"], plan["agree"], plan["file"]) == (1, 0, str(copy / "plan.json"))
+    assert "agree on 0 of 1 decisions" in (copy / "analysis/report.html").read_text()
+    _plan(tmp_path / "mine.json", detected=True)   # --plan wins over the folder's
+    result = run(str(copy), "--plan", str(tmp_path / "mine.json"))
+    assert result.exit_code == 0, result.output
+    assert "agree on 1 of 1 decisions" in result.stdout
+
+
+def test_a_bad_found_plan_is_a_warning(copy: Path) -> None:
+    (copy / "plan.json").write_text("{garbled")
+    result = run(str(copy))
+    assert result.exit_code == 0, result.output
+    assert f"warning: {copy / 'plan.json'}: not JSON" in result.stderr
+    assert "result: complete" in result.stdout
+    assert "was not used" in (copy / "analysis/report.html").read_text()
+    _plan(copy / "plan.json", name="other")
+    result = run(str(copy))
+    assert result.exit_code == 0, result.output
+    assert "a plan of campaign 'other', the data in" in result.stderr
+    assert "of campaign 'fake': not compared" in result.stderr
+
+
+@pytest.mark.parametrize(("write", "match"), [
+    (None, "missing.json: cannot read the plan file"),
+    ("{", "missing.json: not JSON"),
+    ("other", "a plan of campaign 'other', the data in"),
+])
+def test_a_bad_plan_option_exits_2(copy: Path, tmp_path: Path, write: str | None,
+                                   match: str) -> None:
+    path = tmp_path / "missing.json"
+    if write == "other":
+        _plan(path, name="other")
+    elif write is not None:
+        path.write_text(write)
+    result = run(str(copy), "--plan", str(path))
+    assert result.exit_code == EXIT_INPUT, result.output
+    assert match in result.stderr
+    assert not (copy / "analysis").exists()

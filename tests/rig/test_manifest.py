@@ -57,3 +57,30 @@ def test_foreign_folders_are_refused(tmp_path: Path, setup: str, match: str) -> 
         (root / ("manifest.json" if setup == "torn" else "notes.txt")).write_text("{")
     with pytest.raises(FolderError, match=match):
         _folder(tmp_path).prepare(plan, "a: 1\n", resume=True)
+
+
+def test_a_folder_holding_only_this_campaigns_plan_is_taken_and_resumed(tmp_path: Path) -> None:
+    root = tmp_path / "out"
+    root.mkdir()
+    plan_text = json.dumps({"plan_version": 1, "campaign": {"name": "demo"}})
+    (root / "plan.json").write_text(plan_text)
+    plan = plan_runs(["safe"], [1.0], 2)
+    folder = _folder(tmp_path)
+    assert folder.prepare(plan, "a: 1\n", resume=False) == plan
+    folder.run_path(plan[0]).parent.mkdir(parents=True, exist_ok=True)
+    folder.run_path(plan[0]).write_text("complete")
+    assert folder.prepare(plan, "a: 1\n", resume=True) == plan[1:]
+    assert (root / "plan.json").read_text() == plan_text
+
+
+@pytest.mark.parametrize("content, match", [
+    ('{"plan_version": 1, "campaign": {"name": "paper"}}',
+     "holds a plan of campaign 'paper', this one is 'demo'"),
+    ("{", "plan.json: unreadable plan"),
+])
+def test_a_folder_with_another_or_a_garbled_plan_is_refused(tmp_path: Path, content: str,
+                                                            match: str) -> None:
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out/plan.json").write_text(content)
+    with pytest.raises(FolderError, match=match):
+        _folder(tmp_path).prepare(plan_runs(["safe"], [1.0], 1), "a: 1\n", resume=False)

@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from analysis.planned import read_plan
 from rig.cli import app
 from rig.config import load_campaign
 from rig.control import ControlConfig
 from rig.excitation import ChirpConfig, Excitation
+from rig.manifest import campaign_identity
 from rig.plan import PlanError, chirp_force, predict
 
 ROOT = Path(__file__).parents[2]
@@ -78,11 +80,30 @@ def test_bad_input_is_refused(tmp_path: Path, edit: tuple[str, str] | None, seed
         predict(load_campaign(_campaign(tmp_path, text)), seeds=seeds)
 
 
-def test_command_prints_the_table_and_writes_json(tmp_path: Path) -> None:
-    out = tmp_path / "plan.json"
+def test_command_prints_the_table_and_keeps_the_plan_in_the_campaign_folder(tmp_path: Path
+                                                                            ) -> None:
+    out = tmp_path / "copy.json"
     result = CliRunner().invoke(app, ["plan", str(_campaign(tmp_path)), "--seeds", "2",
-                                      "--workers", "1", "--json", str(out)])
+                                      "--workers", "1", "--out", str(tmp_path / "camp"),
+                                      "--json", str(out)])
     assert result.exit_code == 0, result.output
     rows = [line.split() for line in result.stdout.splitlines() if line.startswith("bolt")]
-    assert [r[1] for r in rows] == ["1", "13"] and out.exists()
+    assert [r[1] for r in rows] == ["1", "13"]
+    plan = read_plan(tmp_path / "camp/plan.json")
+    assert out.read_text() == (tmp_path / "camp/plan.json").read_text()
+    assert (plan.name, plan.reference, plan.levels_n, plan.seeds) == ("plan-small", "safe",
+                                                                      (1.0, 13.0), 2)
+    assert plan.identity == campaign_identity("plan-small", CAMPAIGN)
+    assert [(d.level_n, f"{d.error:.3g}") for d in plan.detections] == [
+        (float(r[1]), r[4]) for r in rows]   # the printed eps, to its 3 digits
     assert CliRunner().invoke(app, ["plan", str(tmp_path / "missing.yaml")]).exit_code == 2
+
+
+def test_command_refuses_another_campaigns_folder_before_any_run(tmp_path: Path) -> None:
+    (tmp_path / "camp").mkdir()
+    (tmp_path / "camp/manifest.json").write_text('{"identity": "paper:0123"}')
+    result = CliRunner().invoke(app, ["plan", str(_campaign(tmp_path)), "--out",
+                                      str(tmp_path / "camp")])
+    assert result.exit_code == 2
+    assert "holds campaign 'paper', this one is 'plan-small'" in result.stderr
+    assert not (tmp_path / "camp/plan.json").exists()
