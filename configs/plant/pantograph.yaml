@@ -53,8 +53,9 @@ damage:
 exciter:
   mode: stinger
   amplifier: {gain_n_per_v: 5.0, bandwidth_hz: 300}
-  actuator: {mass_kg: 1.5, damping_n_s_per_m: 5.0, static_friction_n: 0.5,
-             kinetic_friction_n: 0.4}
+  # a modal shaker's armature on flexures: its dry friction (guides, cable, seals) is small
+  actuator: {mass_kg: 1.5, damping_n_s_per_m: 5.0, static_friction_n: 0.05,
+             kinetic_friction_n: 0.04}
   stinger: {stiffness_n_per_m: 2.0e5, damping_n_s_per_m: 20}
 
 sensors:
