@@ -134,7 +134,9 @@ def render_html(result: StudyResult, plan: PlanComparison | None = None) -> str:
              f"<h1>Damage detection: {_e(result.root)}</h1>", _status(result),
              "<h2>Decisions</h2>", _decisions(result)]
     if result.detections or result.false_alarm_tests:
-        parts.append(_figure(figures.error_figure(result), "error against level and beta"))
+        predicted = [r.predicted for r in plan.rows if r.predicted] if plan else None
+        parts.append(_figure(figures.error_figure(result, predicted),
+                             "error against level and beta"))
     if plan is not None:
         parts += ["<h2>Predicted (rig plan) beside measured</h2>", _plan(plan)]
     parts.append("<h2>FRFs per scenario</h2>")

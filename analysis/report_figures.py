@@ -15,7 +15,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
-from analysis.damage import LevelFrf
+from analysis.damage import Detection, LevelFrf
 from analysis.study import StudyResult
 
 __all__ = ["coherence_figure", "control_figure", "error_figure", "frf_figure", "png_data_uri"]
@@ -103,12 +103,14 @@ def coherence_figure(result: StudyResult) -> Figure:
     return fig
 
 
-def error_figure(result: StudyResult) -> Figure:
+def error_figure(result: StudyResult, predicted: list[Detection] | None = None) -> Figure:
     """Eq. (28) error against level (N) and friction ratio beta, threshold z, decisions marked
-    (filled: detected, hollow: not); false-alarm splits of the reference in grey."""
+    (filled: detected, hollow: not); false-alarm splits of the reference in grey; `predicted`
+    (rig plan's tests, `analysis.planned`) as crosses on a dashed line of the scenario's colour."""
     fig = Figure(figsize=(10, 3.6), layout="constrained")
     by_level, by_beta = fig.subplots(1, 2)
     tests = result.detections + result.false_alarm_tests
+    colors: dict[str, str] = {}
     for scenario in dict.fromkeys(d.scenario for d in tests):
         mine = [d for d in tests if d.scenario == scenario]
         split = scenario == result.reference
@@ -118,10 +120,18 @@ def error_figure(result: StudyResult) -> Figure:
                       (by_beta, [math.nan if d.beta is None else d.beta for d in mine])):
             (line,) = ax.plot(x, [d.error for d in mine], linestyle=":", label=label,
                               **style)  # type: ignore[arg-type]
-            color = line.get_color()
+            color = colors.setdefault(scenario, line.get_color())
             for xi, d in zip(x, mine, strict=True):
                 ax.plot([xi], [d.error], linestyle="none", marker=style["marker"], markersize=8,
                         markeredgecolor=color, markerfacecolor=color if d.detected else "white")
+    for scenario in dict.fromkeys(d.scenario for d in predicted or []):
+        mine = sorted((d for d in predicted or [] if d.scenario == scenario),
+                      key=lambda d: d.level_n)
+        for ax, x in ((by_level, [d.level_n for d in mine]),
+                      (by_beta, [math.nan if d.beta is None else d.beta for d in mine])):
+            ax.plot(x, [d.error for d in mine], linestyle="--", marker="x", markersize=7,
+                    color=colors.get(scenario), alpha=0.7, label=f"{scenario} (predicted)")
+    tests = tests + list(predicted or [])
     for ax, name in ((by_level, "force level Q0 (N)"), (by_beta, "friction ratio beta = F / Q0")):
         ax.axhline(result.threshold, color="black", linestyle="--",
                    label=f"z = {result.threshold:.3f} ({100 * result.confidence:g} %)")

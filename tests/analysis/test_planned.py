@@ -135,3 +135,18 @@ def test_a_garbled_plan_file_names_the_file_and_key(tmp_path: Path, edit: object
         read_plan(path)
     with pytest.raises(PlanFileError, match=r"missing\.json: cannot read the plan file"):
         read_plan(tmp_path / "missing.json")
+
+
+def test_the_error_figure_draws_the_predicted_eps(result: StudyResult, tmp_path: Path) -> None:
+    from analysis.report_figures import error_figure
+
+    predicted = list(read_plan(_plan(tmp_path)).detections)
+    by_level, by_beta = error_figure(result, predicted).axes
+    lines = {line.get_label(): line for line in by_level.get_lines()}
+    assert list(lines["bolt (predicted)"].get_ydata()) == [4.0, 9.0]
+    assert list(lines["bolt (predicted)"].get_xdata()) == [0.5, 5.0]
+    assert lines["bolt (predicted)"].get_color() == lines["bolt"].get_color()
+    beta = {line.get_label(): line for line in by_beta.get_lines()}["bolt (predicted)"]
+    assert list(beta.get_xdata()) == [4.0, 0.4]
+    assert "bolt (predicted)" not in [line.get_label() for line in
+                                      error_figure(result).axes[0].get_lines()]
