@@ -4,7 +4,8 @@ The repetitions of one (scenario, level) run in order, because each can start fr
 learned by the ones before (kept in the campaign folder). Different (scenario, level) groups are
 independent: with the simulated rig in virtual time they run on worker processes, one per core.
 With real hardware everything runs in this process, in order, and the operator is asked to set the
-structure up before each scenario.
+structure up before each scenario; over the emulated segment that `rig.emulator` starts per run
+(`rig.emulated_bus`) nobody is asked: each run's emulator takes its scenario and seed.
 
 Ctrl-C: the run in progress ramps its drive to zero and is recorded as aborted; no other run
 starts.
@@ -30,7 +31,7 @@ from typing import Any
 
 from analysis.dataset import is_complete, read_run
 from rig.backends.base import Backend
-from rig.config import Campaign
+from rig.config import Campaign, RigSection
 from rig.control import DriveProfile
 from rig.excitation import Excitation, learn_profile
 from rig.loop import run_once
@@ -105,7 +106,17 @@ def make_backend(campaign: Campaign, run: PlannedRun) -> tuple[Backend, float]:
 
     assert rig.bus is not None
     bus = load_bus(campaign.resolve(rig.bus))
-    return EthercatBackend(bus, interface=rig.interface), bus.cycle_s
+    master = EthercatBackend(bus, interface=rig.interface)
+    if rig.emulator is None:
+        return master, bus.cycle_s
+    from rig.emulated_bus import EmulatedBus
+
+    e = rig.emulator   # the emulated segment, started per run (rig.emulated_bus)
+    args = ["--plant", str(campaign.resolve(e.plant)), "--scenario", run.scenario,
+            "--seed", str(run_seed(rig.seed, run))]
+    if e.realtime_priority is not None:
+        args += ["--realtime", str(e.realtime_priority)]
+    return EmulatedBus(master, e.interface, campaign.resolve(rig.bus), args), bus.cycle_s
 
 
 SinkFactory = Callable[[PlannedRun, Path], Sequence[Sink]]
@@ -131,7 +142,7 @@ def execute_run(campaign: Campaign, folder: CampaignFolder, run: PlannedRun, *,
     recorder = Recorder(path, config_yaml=campaign.resolved_yaml(), metadata={
         "campaign": spec.name, "run_id": run.run_id, "scenario": run.scenario,
         "level_index": run.level_index, "level_n": run.level_n, "repetition": run.repetition,
-        "seed": run_seed(spec.rig.seed, run) if spec.rig.backend == "sim" else -1,
+        "seed": run_seed(spec.rig.seed, run) if _seeded(spec.rig) else -1,
         "friction_force_n": spec.friction_force_n or float("nan"),
         "damaged": _truth(campaign, run.scenario), "feedforward": profile is not None})
     extra = list(sinks(run, path)) if sinks else []
@@ -150,6 +161,12 @@ def execute_run(campaign: Campaign, folder: CampaignFolder, run: PlannedRun, *,
     quality = result.control_quality_db or (float("nan"), float("nan"))
     return RunSummary(run.run_id, result.end_status, seconds, quality[0], quality[1],
                       result.lateness.p99_s, result.bad_cycles)
+
+
+def _seeded(rig: RigSection) -> bool:
+    """Whether the run's plant takes the run's seed: in process, or in the emulator `rig acquire`
+    starts; a bus the campaign does not start (real, or an emulator started by hand) is -1."""
+    return rig.backend == "sim" or rig.emulator is not None
 
 
 def _truth(campaign: Campaign, scenario: str) -> str:
@@ -201,6 +218,17 @@ def run_campaign(campaign: Campaign, *, out: Path | None, selection: Selection, 
     running run on another one (so it must be thread-safe). `sinks` adds lossy sinks to every
     run (the live view).
     """
+    from rig.emulated_bus import emulated_link
+
+    with emulated_link(campaign):  # rig.emulator: checked, the veth pair up, removed at the end
+        return _run_campaign(campaign, out, selection, resume, realtime, confirm, report,
+                             workers, sinks)
+
+
+def _run_campaign(campaign: Campaign, out: Path | None, selection: Selection, resume: bool,
+                  realtime: bool, confirm: Callable[[str], bool],
+                  report: Callable[[str, object], None], workers: int | None,
+                  sinks: SinkFactory | None) -> list[RunSummary]:
     root = out or campaign.output
     identity = campaign_identity(campaign.spec.name, campaign.text)
     folder = CampaignFolder(root, identity, is_complete)
@@ -228,12 +256,14 @@ def _run_serial(campaign: Campaign, folder: CampaignFolder, todo: list[PlannedRu
                 progress: Callable[[RunProgress], None]) -> list[RunSummary]:
     summaries: list[RunSummary] = []
     scenario = None
+    # no operator to ask and no structure to let settle: simulated, or emulated per run
+    unattended = simulated or campaign.spec.rig.emulator is not None
     for run in todo:
-        if run.scenario != scenario and not simulated:
+        if run.scenario != scenario and not unattended:
             spec = next(s for s in campaign.spec.scenarios if s.name == run.scenario)
             if not confirm(spec.instruction or f"Set the structure up for '{run.scenario}'."):
                 break
-        if summaries and not simulated:
+        if summaries and not unattended:
             time.sleep(campaign.spec.settle_s)   # the structure comes to rest between runs
         scenario = run.scenario
         report("start", run.run_id)

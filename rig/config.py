@@ -24,14 +24,27 @@ Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 
 
+class EmulatorSection(StrictModel):
+    """The emulated segment `rig acquire` starts per run (ethercat only): `python -m sim.ethercat`
+    bound to `plant` with the run's scenario and seed, on the emulator's end of a veth pair."""
+
+    plant: str                      # plant YAML, relative to the campaign file
+    interface: Annotated[str, Field(min_length=1, max_length=15)] = "ecs0"  # emulator's end
+    # SCHED_FIFO (None: none); above the loop's 80 and its sinks' 70: the emulator plays the
+    # hardware, which a master busy-polling for its reply must not starve
+    realtime_priority: Annotated[int, Field(ge=1, le=99)] | None = 90
+
+
 class RigSection(StrictModel):
-    """Which backend drives the run: the simulated plant or the EtherCAT bus."""
+    """Which backend drives the run: the simulated plant or the EtherCAT bus (with, optionally,
+    the emulated segment started per run)."""
 
     backend: Literal["sim", "ethercat"] = "sim"
     plant: str | None = None        # sim: plant YAML, relative to the campaign file
     seed: Annotated[int, Field(ge=0)] = 0   # sim: base seed; each run derives its own from it
     bus: str | None = None          # ethercat: rig YAML (configs/rig/*.yaml)
     interface: str | None = None    # ethercat: the master's interface, instead of the bus file's
+    emulator: EmulatorSection | None = None  # ethercat: start the emulated segment per run
 
     @model_validator(mode="after")
     def _backend_needs(self) -> RigSection:
@@ -42,6 +55,10 @@ class RigSection(StrictModel):
         if self.backend == "sim" and self.interface is not None:
             raise KeyProblems([(("interface",), "only the ethercat backend has an interface",
                                 self.interface)])
+        if self.backend == "sim" and self.emulator is not None:
+            raise KeyProblems([(("emulator",), "only the ethercat backend has an emulator (the "
+                                "sim backend runs its plant in process)",
+                                self.emulator.model_dump())])
         return self
 
 
@@ -116,10 +133,17 @@ class Campaign:
     def resolved_yaml(self) -> str:
         """The campaign as run: every default filled in, paths absolute (kept in each run file)."""
         data = self.spec.model_dump(mode="json")
-        for key in ("plant", "bus"):
-            if data["rig"][key] is not None:
-                data["rig"][key] = str(self.resolve(data["rig"][key]).resolve())
+        for section, key, _ in _rig_paths(data["rig"]):
+            section[key] = str(self.resolve(section[key]).resolve())
         return yaml.safe_dump(data, sort_keys=False)
+
+
+def _rig_paths(rig: dict) -> list[tuple[dict, str, str]]:
+    """(mapping, key, dotted key) of every path set in a dumped rig section."""
+    out = [(rig, k, f"rig.{k}") for k in ("plant", "bus") if rig[k] is not None]
+    if rig["emulator"] is not None:
+        out.append((rig["emulator"], "plant", "rig.emulator.plant"))
+    return out
 
 
 def load_campaign(path: str | Path) -> Campaign:
@@ -127,9 +151,9 @@ def load_campaign(path: str | Path) -> Campaign:
     path = Path(path)
     spec = load_model(path, CampaignFile)
     campaign = Campaign(path, spec, path.read_text(encoding="utf-8"))
-    for key in ("plant", "bus"):
-        value = getattr(spec.rig, key)
-        if value is not None and not campaign.resolve(value).is_file():
-            raise ConfigError(str(path), [f"{path}: rig.{key}: no such file "
+    for section, key, dotted in _rig_paths(spec.rig.model_dump()):
+        value = section[key]
+        if not campaign.resolve(value).is_file():
+            raise ConfigError(str(path), [f"{path}: {dotted}: no such file "
                                           f"{campaign.resolve(value)} (got {value!r})"])
     return campaign

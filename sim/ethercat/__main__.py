@@ -3,16 +3,19 @@
     python -m sim.ethercat --iface ecs0 --bus configs/rig/reference.yaml \
         [--plant configs/plant/pantograph.yaml --scenario safe --seed 0] \
         [--slaves EK1100,EL3356,EL4132] [--fault lose:probability=0.001 ...] [--events FILE] \
-        [--realtime 50]
+        [--realtime 50] [--parent PID]
 
 Without `--plant` a static linear stand-in (`LinearPlant`) is bound. `--slaves` emulates another
 line than the file's (names from the terminal catalogue) to show a master refusing it. Events are
-JSON lines on stdout (or FILE). SIGTERM or SIGINT stops it; exit 0, or 2 for bad input.
+JSON lines on stdout (or FILE). SIGTERM or SIGINT stops it; so does the end of process PID, its
+parent, with `--parent` (Linux `PR_SET_PDEATHSIG`: the process that started it, e.g. `rig acquire`,
+leaves no emulator behind even if it is killed). Exit 0, or 2 for bad input.
 """
 
 from __future__ import annotations
 
 import argparse
+import ctypes
 import os
 import signal
 import sys
@@ -27,6 +30,8 @@ from sim.ethercat.segment_config import SegmentConfig, load_segment
 from sim.ethercat.server import Events, serve
 from sim.ethercat.terminals import CATALOGUE, Terminal, TerminalError, terminal_for
 
+_PR_SET_PDEATHSIG = 1
+
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m sim.ethercat", description=__doc__.split("\n")[0])
@@ -40,6 +45,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--fault", action="append", default=[], help="KIND:key=value,... (repeatable)")
     p.add_argument("--realtime", type=int, metavar="PRIORITY", help="run with SCHED_FIFO at "
                    "this priority (1-99, root)")
+    p.add_argument("--parent", type=int, metavar="PID", help="stop when process PID, this "
+                   "one's parent, ends")
     p.add_argument("--events", type=Path, help="write the JSON-lines events here (default: "
                    "stdout)")
     return p
@@ -71,6 +78,16 @@ def _plant(args: argparse.Namespace, config: SegmentConfig) -> SteppedPlant:
     return plant
 
 
+def _stop_with_parent(pid: int) -> None:
+    """SIGTERM to this process when its parent ends; `pid` must be that parent (still alive)."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM) != 0:
+        raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
+    if os.getppid() != pid:
+        raise ValueError(f"expected the parent process, found parent {os.getppid()} (process "
+                         f"{pid} has ended or is not the parent)")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the emulator until SIGTERM/SIGINT; return the exit code."""
     args = _parser().parse_args(argv)
@@ -97,6 +114,12 @@ def main(argv: list[str] | None = None) -> int:
     stop = []
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.append(True))
+    if args.parent is not None:
+        try:
+            _stop_with_parent(args.parent)
+        except (OSError, ValueError) as exc:
+            print(f"error: --parent {args.parent}: {exc}", file=sys.stderr)
+            return 2
     try:
         serve(args.iface, segment, binding, faults, events, lambda: bool(stop))
     except OSError as exc:

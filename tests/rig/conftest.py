@@ -2,22 +2,19 @@
 
 `link`: a veth pair (master end, emulator end) made for the test module, removed after it; skipped
 with the reason where it cannot be made. `emulate(bus, *args)`: starts `python -m sim.ethercat` on
-the emulator's end (extra command-line arguments: `--plant`, `--fault`, ...), waits for its `ready`
-event and stops it (SIGTERM) after the test; it returns an `Emulator` with the JSON-lines events.
+the emulator's end (extra command-line arguments: `--plant`, `--fault`, ...; `REALTIME` unless they
+give `--realtime`), waits for its `ready` event and stops it (SIGTERM) after the test; it returns a
+`rig.emulated_bus.Emulator` with the JSON-lines events.
 """
 
 from __future__ import annotations
 
-import json
 import os
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pytest
 
+from rig.emulated_bus import Emulator
 from sim.ethercat.link import LinkError, veth_down, veth_up
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -38,59 +35,12 @@ def link():
     veth_down(master)
 
 
-REALTIME = ("--realtime", "50")
-"""The emulator's default priority (SCHED_FIFO 50). The master keeps `receive_timeout_us` to the
-microsecond (rig.backends.soem_socket): an emulator descheduled for longer than that loses the
-frame, which on the loaded 2-core box happened to ~3 % of frames without it."""
-
-
-class Emulator:
-    """A `python -m sim.ethercat` subprocess and its JSON-lines events, at `REALTIME` unless the
-    arguments give `--realtime`. OpenBLAS runs on one thread: its worker threads do not share the
-    emulator's SCHED_FIFO priority, and a plant step waiting for a preempted worker took up to
-    170 ms on the loaded 2-core box."""
-
-    def __init__(self, interface: str, bus: Path, events: Path, *args: str) -> None:
-        self.events_path = events
-        if "--realtime" not in args:
-            args = (*args, *REALTIME)
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "sim.ethercat", "--iface", interface, "--bus", str(bus),
-             "--events", str(events), *args], cwd=ROOT, stderr=subprocess.PIPE, text=True,
-            env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
-        deadline = time.monotonic() + 20.0
-        while not any(e["event"] == "ready" for e in self.events()):
-            if self.proc.poll() is not None:
-                raise RuntimeError(f"emulator exited: {self.proc.stderr.read()}")
-            if time.monotonic() > deadline:
-                raise RuntimeError("emulator not ready after 20 s")
-            time.sleep(0.02)
-
-    def events(self) -> list[dict]:
-        if not self.events_path.exists():
-            return []
-        lines = self.events_path.read_text(encoding="utf-8").splitlines()
-        return [json.loads(line) for line in lines if line.endswith("}")]
-
-    def wait_for(self, event: str, timeout_s: float = 5.0, **fields: object) -> dict:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            found = [e for e in self.events() if e["event"] == event
-                     and all(e.get(k) == v for k, v in fields.items())]
-            if found:
-                return found[0]
-            time.sleep(0.005)
-        raise AssertionError(f"no {event!r} event within {timeout_s} s: {self.events()}")
-
-    def stop(self) -> list[dict]:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        return self.events()
+REALTIME = ("--realtime", "90")
+"""The emulator's default priority (SCHED_FIFO 90, as `rig.emulator`'s default: above the loop's
+80 and its sinks' 70). The master keeps `receive_timeout_us` to the microsecond, busy-polling
+(rig.backends.soem_socket): an emulator descheduled for longer than that loses the frame, which
+on the loaded 2-core box happened to ~3 % of frames without real-time priority, and to runs of
+10 and more with the campaign's loop (80) and sinks (70) above an emulator at 50."""
 
 
 @pytest.fixture
@@ -98,7 +48,9 @@ def emulate(link, tmp_path):
     started: list[Emulator] = []
 
     def start(bus: Path = REFERENCE, *args: str) -> Emulator:
-        emu = Emulator(link[1], bus, tmp_path / f"events{len(started)}.jsonl", *args)
+        if "--realtime" not in args:
+            args = (*args, *REALTIME)
+        emu = Emulator(link[1], bus, *args, events=tmp_path / f"events{len(started)}.jsonl")
         started.append(emu)
         return emu
 
