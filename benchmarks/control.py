@@ -2,6 +2,7 @@
 
     python benchmarks/control.py [--plant configs/plant/pantograph.yaml] [--scenarios safe ...]
         [--levels 1 3 5 7 9 11 13] [--repetitions 4] [--duration-s 200] [--jobs 2] [--quick]
+        [--control '{"correction_time_windows_learned": 4, "learning": {"smoothing_hz": 0.1}}']
 
 Prints JSON:
 - `step_cost`: microseconds per `Excitation.step` (median of 20 blocks of 10 000 calls on a
@@ -14,7 +15,8 @@ Prints JSON:
   zero-lag amplitude of the *measured* force (`tracked_amplitude(..., centered=True)`: what a
   campaign can compute) and of the plant's *true* force, per sample and per 0.05 Hz bin, and the
   online figure the loop records. `targets` checks the issue's: first run max <= 0.5 dB and RMS
-  <= 0.1 dB; from the third run on max <= 0.25 dB (true force, per sample).
+  <= 0.1 dB; from the third run on max <= 0.25 dB (true force, per sample). `--control` (JSON)
+  sets `ControlConfig` keys for a study (default: the defaults).
 """
 
 from __future__ import annotations
@@ -72,9 +74,10 @@ def step_cost() -> dict[str, float]:
     return {"excitation_us": ours, "bare_sine_us": base, "ratio": ours / base, "budget_us": 5.0}
 
 
-def _one_run(plant, chirp: ChirpConfig, level_n: float,  # type: ignore[no-untyped-def]
-             profile: DriveProfile | None) -> tuple[dict[str, np.ndarray], Excitation]:
-    ex = Excitation(chirp, ControlConfig(), level_n, plant.cycle_s, profile)
+def _one_run(plant, chirp: ChirpConfig, control: ControlConfig,  # type: ignore[no-untyped-def]
+             level_n: float, profile: DriveProfile | None
+             ) -> tuple[dict[str, np.ndarray], Excitation]:
+    ex = Excitation(chirp, control, level_n, plant.cycle_s, profile)
     n = round(ex.duration_s / plant.cycle_s)
     cols = np.empty((6, n))
     force, k = 0.0, 0
@@ -95,18 +98,20 @@ def _quality(freq, amp, target, resolution=None) -> dict:  # type: ignore[no-unt
             "worst_freq_hz": round(q.worst_freq_hz, 3)}
 
 
-def _chain(args: tuple[str, str, float, int, float]) -> list[dict]:  # type: ignore[type-arg]
+def _chain(args: tuple[str, str, float, int, float, str]
+           ) -> list[dict]:  # type: ignore[type-arg]
     """One scenario and level: the repetitions in order, each learning from the previous one."""
     from sim.plant import Plant, load_plant
 
-    plant_path, scenario, level_n, repetitions, duration_s = args
+    plant_path, scenario, level_n, repetitions, duration_s, control_json = args
     config = load_plant(plant_path)
     chirp = ChirpConfig(duration_s=duration_s)
+    control = ControlConfig.model_validate_json(control_json)
     profile, out = None, []
     for rep in range(1, repetitions + 1):
         plant = Plant(config, scenario, seed=rep)
         start = time.perf_counter()
-        rec, ex = _one_run(plant, chirp, level_n, profile)
+        rec, ex = _one_run(plant, chirp, control, level_n, profile)
         seconds = time.perf_counter() - start
         f, ph, target = rec["freq_hz"], rec["phase_rad"], rec["target_n"]
         measured = tracked_amplitude(ph, rec["force_n"], centered=True)
@@ -119,7 +124,8 @@ def _chain(args: tuple[str, str, float, int, float]) -> list[dict]:  # type: ign
             "true_per_0.05hz": _quality(f, true, target, 0.05),
             "online": {"max_abs_db": round(online_max, 4), "rms_db": round(online_rms, 4)},
             "drive_amplitude_v_max": round(float(rec["drive_amp_v"].max()), 3)})
-        profile = learn_profile(f, ph, rec["force_n"], rec["drive_amp_v"], target, profile)
+        profile = learn_profile(f, ph, rec["force_n"], rec["drive_amp_v"], target, profile,
+                                settings=control.learning)
     return out
 
 
@@ -144,8 +150,11 @@ def main() -> None:
     parser.add_argument("--repetitions", type=int, default=4)
     parser.add_argument("--duration-s", type=float, default=ChirpConfig().duration_s)
     parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
+    parser.add_argument("--control", default="{}",
+                        help="ControlConfig keys as JSON (default: the defaults)")
     parser.add_argument("--quick", action="store_true", help="step cost only")
     args = parser.parse_args()
+    control = ControlConfig.model_validate_json(args.control)   # bad keys fail here, not in a job
 
     report: dict = {"step_cost": step_cost()}  # type: ignore[type-arg]
     if not args.quick:
@@ -155,13 +164,14 @@ def main() -> None:
             from sim.plant import load_plant
 
             scenarios = args.scenarios or list(load_plant(args.plant).scenarios)
-            chains = [(args.plant, s, lv, args.repetitions, args.duration_s)
+            chains = [(args.plant, s, lv, args.repetitions, args.duration_s, args.control)
                       for s in scenarios for lv in args.levels]
             start = time.perf_counter()
             with ProcessPoolExecutor(max_workers=args.jobs) as pool:
                 runs = [r for chain in pool.map(_chain, chains) for r in chain]
             report["closed_loop"] = {
                 "plant": args.plant, "chirp": ChirpConfig(duration_s=args.duration_s).model_dump(),
+                "control": control.model_dump(),
                 "wall_s": round(time.perf_counter() - start, 1),
                 "targets": _targets(runs), "runs": runs}
     print(json.dumps(report, indent=1))
