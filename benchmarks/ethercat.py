@@ -1,17 +1,25 @@
 """The emulated EtherCAT segment: emulator cost per frame, and the master's cycle over veth.
 
     python benchmarks/ethercat.py [--seconds 60] [--rates 1000,2000,4000] [--rate-seconds 5] \
-        [--realtime 50]
+        [--realtime 80]
 
 Prints JSON:
 - `emulator`: us per process-data frame for the reference segment (4 slaves), in process (no
   socket): the segment alone, with the binding and its linear plant, against a baseline measured in
   the same run (walking the frame's datagrams without serving them), with their ratio;
 - `cycle_1khz` (root: a veth pair and the emulator as a subprocess): `--seconds` at 1 kHz paced by
-  `rig.timing.Pacer` with `rig.backends.ethercat`: cycles, lost frames, working-counter errors,
-  late replies, lateness p50/p99/max and round trip (send + receive) p50/p99, us;
-- `rates`: `--rate-seconds` at each rate; `highest_rate_without_loss_hz`: the highest with no lost
-  frame, no working-counter error and p99 lateness below a quarter period.
+  `rig.timing.Pacer` with `rig.backends.ethercat`: cycles, `aborted` (the `BackendError` of more
+  than `max_bad_cycles` bad cycles in a row, which ends that rate early; "" if none), lost frames,
+  working-counter errors, late replies, lateness p50/p99/max and round trip (send + receive)
+  p50/p99, us;
+- `rates`: `--rate-seconds` at each rate, each over a master opened for it with the bus file's
+  `cycle_s` set to the period and `receive_timeout_us` to 70 % of it (the file's 700 us at 1 kHz);
+  `highest_rate_without_loss_hz`: the highest with no lost frame, no working-counter error and
+  p99 lateness below a quarter period.
+
+`--realtime P`: SCHED_FIFO P for the master and P + 10 for the emulator (it plays the hardware,
+which the master's busy-polling receive wait must not starve; `rig.emulator` does the same).
+`load_average_1_5_15min`: the machine's load at the end (the figures depend on it).
 """
 
 from __future__ import annotations
@@ -31,6 +39,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from rig.backends.base import BackendError  # noqa: E402
 from rig.backends.ethercat import EthercatBackend  # noqa: E402
 from rig.bus_config import load_bus  # noqa: E402
 from rig.timing import Pacer  # noqa: E402
@@ -115,25 +124,51 @@ def emulator_cost(n: int = 20000) -> dict[str, float]:
             "segment_ratio_to_baseline": seg_us / base, "target_us": 50.0}
 
 
-def _cycle(backend: EthercatBackend, rate_hz: float, seconds: float) -> dict[str, float]:
+def _cycle(backend: EthercatBackend, rate_hz: float, seconds: float) -> dict[str, object]:
     n = int(rate_hz * seconds)
     pacer = Pacer(1.0 / rate_hz, spin_s=min(200e-6, 0.25 / rate_hz))
     late = np.empty(n)
     rtt = np.empty(n)
     st0 = (backend.stats.lost_frames, backend.stats.wkc_errors, backend.stats.late_replies)
+    aborted = ""
     pacer.start()
     for k in range(n):
         late[k] = pacer.wait(k) * 1e-3
         t0 = time.perf_counter()
-        backend.exchange(0.5)
+        try:
+            backend.exchange(0.5)
+        except BackendError as exc:  # more than max_bad_cycles in a row: the run would end
+            aborted = str(exc)
+            n = k + 1
+            break
         rtt[k] = (time.perf_counter() - t0) * 1e6
+    late, rtt = late[:n], rtt[:n]
     st = backend.stats
-    return {"rate_hz": rate_hz, "cycles": n, "lost_frames": st.lost_frames - st0[0],
+    return {"rate_hz": rate_hz, "cycles": n, "aborted": aborted,
+            "lost_frames": st.lost_frames - st0[0],
             "wkc_errors": st.wkc_errors - st0[1], "late_replies": st.late_replies - st0[2],
             "lateness_us_p50": float(np.percentile(late, 50)),
             "lateness_us_p99": float(np.percentile(late, 99)), "lateness_us_max": float(late.max()),
             "round_trip_us_p50": float(np.percentile(rtt, 50)),
             "round_trip_us_p99": float(np.percentile(rtt, 99))}
+
+
+def _at_rate(rate_hz: float, interface: str) -> EthercatBackend:
+    """A master for the reference bus paced at `rate_hz`: cycle_s and a 70 % receive timeout."""
+    bus = load_bus(BUS)
+    bus = bus.model_copy(update={"cycle_s": 1.0 / rate_hz,
+                                 "receive_timeout_us": round(0.7e6 / rate_hz)})
+    return EthercatBackend(bus, interface=interface)
+
+
+def _run_at(rate_hz: float, seconds: float, interface: str) -> dict[str, float]:
+    backend = _at_rate(rate_hz, interface)
+    backend.open()
+    try:
+        result = _cycle(backend, rate_hz, seconds)
+    finally:
+        backend.close()
+    return {**result, "receive_timeout_us": backend.config.receive_timeout_us}
 
 
 def over_veth(seconds: float, rates: list[float], rate_seconds: float,
@@ -142,23 +177,18 @@ def over_veth(seconds: float, rates: list[float], rate_seconds: float,
     tag = os.getpid() % 100000
     master, emulator = f"ecm{tag}b", f"ecs{tag}b"
     veth_up(master, emulator)
-    rt = [] if realtime is None else ["--realtime", str(realtime)]
+    rt = [] if realtime is None else ["--realtime", str(min(99, realtime + 10))]
     proc = subprocess.Popen([sys.executable, "-m", "sim.ethercat", "--iface", emulator, "--bus",
                              str(BUS), *rt], cwd=ROOT, stdout=subprocess.PIPE, text=True)
     if realtime is not None:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(realtime))
     try:
         proc.stdout.readline()  # "ready"
-        out: dict[str, object] = {}
-        backend = EthercatBackend(load_bus(BUS), interface=master)
-        backend.open()
-        try:
-            out["cycle_1khz"] = _cycle(backend, 1000.0, seconds)
-            results = [_cycle(backend, r, rate_seconds) for r in rates]
-        finally:
-            backend.close()
+        out: dict[str, object] = {"cycle_1khz": _run_at(1000.0, seconds, master)}
+        results = [_run_at(r, rate_seconds, master) for r in rates]
         out["rates"] = results
-        held = [r["rate_hz"] for r in results if r["lost_frames"] == 0 and r["wkc_errors"] == 0
+        held = [r["rate_hz"] for r in results if not r["aborted"] and r["lost_frames"] == 0
+                and r["wkc_errors"] == 0
                 and r["lateness_us_p99"] < 0.25e6 / r["rate_hz"]]
         out["highest_rate_without_loss_hz"] = max(held) if held else None
         return out
@@ -183,6 +213,7 @@ def main() -> None:
         result["realtime_priority"] = args.realtime
     else:
         result["cycle_1khz"] = "skipped: a veth pair needs root"
+    result["load_average_1_5_15min"] = os.getloadavg()
     print(json.dumps(result, indent=2))
 
 
