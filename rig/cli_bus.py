@@ -4,8 +4,9 @@
     rig bus check configs/rig/reference.yaml   does the bus match the file? (exit 2 if not)
     rig bus virtual up|down                    the veth pair ecm0 <-> ecs0 for the emulator
 
-The emulator itself is `python -m sim.ethercat --iface ecs0 --bus FILE` (docs/ethercat.md). Scanning
-and checking need root (raw sockets); so does the veth pair.
+The emulator itself is `python -m sim.ethercat --iface ecs0 --bus FILE` (docs/ethercat.md); `rig
+acquire` starts it per run, and the veth pair, for a campaign with `rig.emulator`. Scanning and
+checking need root (raw sockets); so does the veth pair.
 """
 
 from __future__ import annotations

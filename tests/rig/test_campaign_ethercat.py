@@ -15,8 +15,10 @@ from __future__ import annotations
 
 import os
 import re
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import h5py
@@ -30,7 +32,7 @@ from rig.config import load_campaign
 from rig.emulated_bus import EmulatorError
 from rig.manifest import PlannedRun
 from sim.configfile import ConfigError
-from sim.ethercat.link import link_kind
+from sim.ethercat.link import link_kind, veth_down
 
 ROOT = Path(__file__).resolve().parents[2]
 REFERENCE = ROOT / "configs/rig/reference.yaml"
@@ -252,7 +254,50 @@ def test_rig_acquire_starts_the_emulator_per_run_with_its_seed_and_removes_what_
         _assert_agrees_with_twin(over_bus, twin)
 
 
-DURATION_S = 16.0  # per run: 19 s with the fades; H1 from 7 half-overlapping 4 s segments
+def _started(tmp_path: Path, master: str, emulator: str) -> subprocess.Popen:
+    """`rig acquire` of a two-scenario emulated campaign of 30 s runs, once its first run's
+    emulator serves and the run has begun."""
+    tmp_path.mkdir()
+    campaign = _campaign(tmp_path, _emulated_rig(master, emulator), duration_s=30.0,
+                         scenarios=TWO_SCENARIOS)
+    rig = subprocess.Popen([sys.executable, "-m", "rig", "acquire", str(campaign.path), "--yes",
+                            "--realtime", "--no-view", "--out", str(tmp_path / "out")], cwd=ROOT,
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    run_file = tmp_path / "out/runs/safe/L1-7N/rep01.h5"
+    deadline = time.monotonic() + 60.0
+    while not (_our_emulators(emulator) and run_file.exists()):
+        assert rig.poll() is None and time.monotonic() < deadline, rig.communicate()[0]
+        time.sleep(0.05)
+    time.sleep(1.0)  # the run cycles
+    return rig
+
+
+@pytest.mark.slow
+def test_ctrl_c_or_a_killed_rig_acquire_leaves_no_emulator(tmp_path, link):
+    tag = os.getpid() % 100000
+    master, emulator = f"ecm{tag}c", f"ecs{tag}c"
+    rig = _started(tmp_path / "int", master, emulator)
+    rig.send_signal(signal.SIGINT)   # Ctrl-C: the run ramps down, no other run starts
+    out = rig.communicate(timeout=60)[0]
+    assert rig.returncode == 130, out
+    run = read_run(tmp_path / "int/out/runs/safe/L1-7N/rep01.h5")
+    assert run.end_status.startswith("aborted") and "interrupt" in run.stop["reason"]
+    assert _our_emulators(emulator) == []
+    assert link_kind(master) is None and link_kind(emulator) is None
+
+    rig = _started(tmp_path / "kill", master, emulator)
+    rig.kill()                       # SIGKILL: nothing runs in rig acquire any more
+    rig.wait()
+    try:
+        deadline = time.monotonic() + 10.0
+        while _our_emulators(emulator) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert _our_emulators(emulator) == []  # its death signal stopped it
+    finally:
+        veth_down(master)            # the pair is left behind (documented)
+
+
+DURATION_S = 20.0  # per run: 23 s with the fades; 24 of the 25 bins coherent in both scenarios
 
 
 def test_an_emulator_with_the_sim_backend_is_refused_naming_the_key(tmp_path):
