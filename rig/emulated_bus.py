@@ -3,7 +3,8 @@
 - `emulated_link(campaign)`: around the whole campaign. Before anything starts it checks what the
   emulator needs (root, the plant's cycle equal to the bus file's, every scenario known to the
   plant) and brings the veth pair up (master end: `rig.interface` or the bus file's `interface`;
-  emulator end: `rig.emulator.interface`), made only if absent; on every exit it removes the pair
+  emulator end: `rig.emulator.interface`), made only if absent, and refuses a pair where an
+  EtherCAT socket is already open (an emulator started by hand); on every exit it removes the pair
   if it made it. Problems are `EmulatorError`s naming the key or what is missing.
 - `EmulatedBus`: the run's backend. `open` starts the emulator with the run's scenario and seed
   (`rig.campaign.run_seed`), waits until it serves, then opens the master; `close` closes the
@@ -24,6 +25,7 @@ import json
 import os
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
@@ -34,6 +36,7 @@ from typing import TYPE_CHECKING
 
 from rig.backends.base import BackendError, BackendInfo, Sample
 from rig.backends.ethercat import EthercatBackend
+from rig.backends.soem_socket import serving
 from rig.bus_config import load_bus
 
 if TYPE_CHECKING:
@@ -178,6 +181,11 @@ def emulated_link(campaign: Campaign) -> Iterator[None]:
         raise EmulatorError(f"rig.emulator.interface: cannot bring up the veth pair {master} "
                             f"(master) <-> {slave} (emulator): {exc}") from None
     try:
+        busy = {n: serving(socket.if_nametoindex(n)) for n in (master, slave)}
+        if any(busy.values()):
+            raise EmulatorError(f"rig.emulator.interface: expected no EtherCAT socket on the veth "
+                                f"pair, found {busy} (an emulator or a master already running "
+                                f"on it: stop it, or drop rig.emulator to use it)")
         yield
     finally:
         if made:

@@ -23,7 +23,8 @@ import fcntl
 import os
 from collections.abc import Callable
 
-__all__ = ["ETHERCAT_ETHERTYPE", "ethercat_sockets", "new_ethercat_sockets", "set_nonblocking"]
+__all__ = ["ETHERCAT_ETHERTYPE", "ethercat_sockets", "new_ethercat_sockets", "serving",
+           "set_nonblocking"]
 
 ETHERCAT_ETHERTYPE = 0x88A4
 _PACKET_TABLE = "/proc/net/packet"
@@ -41,6 +42,12 @@ def _packet_inodes() -> dict[int, int]:
             if int(cols[proto], 16) == ETHERCAT_ETHERTYPE:
                 out[int(cols[inode])] = int(cols[iface])
     return out
+
+
+def serving(ifindex: int) -> int:
+    """How many EtherCAT packet sockets of any process in this namespace are bound to the
+    interface with index `ifindex` (a master or an emulator already on it)."""
+    return sum(1 for i in _packet_inodes().values() if i == ifindex)
 
 
 def ethercat_sockets() -> dict[int, tuple[int, int]]:

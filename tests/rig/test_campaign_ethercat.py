@@ -332,3 +332,12 @@ def test_an_emulator_interface_that_cannot_be_a_veth_end_is_refused(tmp_path):
                                                  r"the veth pair .* <-> lo .*expected absent or "
                                                  r"a veth pair")
     assert link_kind(f"ecm{os.getpid() % 100000}r") is None
+
+
+def test_an_emulated_campaign_on_a_pair_already_served_is_refused(tmp_path, link, emulate):
+    emulate()  # an emulator started by hand on the pair
+    campaign = _campaign(tmp_path, _emulated_rig(*link), duration_s=4.0)
+    _acquire_refused(campaign, tmp_path / "out", r"rig\.emulator\.interface: expected no "
+                                                 r"EtherCAT socket on the veth pair, found "
+                                                 rf"\{{'{link[0]}': 0, '{link[1]}': 1\}}")
+    assert link_kind(link[0]) == ("veth", link[1])  # a pair it did not make is left
