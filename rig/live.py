@@ -9,10 +9,12 @@ docs/live-view.md).
 
 `LiveView` is fed from the ring buffer by a lossy reader on its own `rig.sinks.SinkThread`: the
 loop never waits for it. All the rerun work is in a child process per run (`rig.live_stream`): the
-sink thread only copies its block out of the ring and writes it to a socket, a blocking write that
-does not hold the interpreter, so the loop's cost is the ring's and the sink's share of the GIL is
-a copy (benchmarks/live.py). If the child falls behind, the ring overtakes the view: it misses rows
-and says so in the run's event log; the run file has them all.
+sink thread only copies its block out of the ring and writes it to a socket in one frame, one
+system call that does not hold the interpreter, so the loop's cost is the ring's and the sink's
+share of the GIL is a copy (benchmarks/live.py). The child takes the frames off the socket as they
+come and drops its oldest blocks if it falls behind; if the sink thread itself falls behind, the
+ring overtakes it. Either way the run's event log says so, and the run file has every row: the
+child computes the run's Welch FRF from it (`RunLabel.run_file`) at the end.
 
 Each run's child opens its own rerun stream with the campaign's recording id (so that worker
 processes stream their runs too): a viewer or file shows one recording, a subtree per run. It sends
@@ -32,6 +34,7 @@ import socket
 import subprocess
 import sys
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 from urllib.parse import urlparse
 
@@ -50,7 +53,7 @@ _log = logging.getLogger("rig.live")
 _T = COLUMN["time_s"]
 SEND_TIMEOUT_S = 10.0  # a child that takes no rows for this long is given up, s
 READY_TIMEOUT_S = 30.0  # the child's start-up (imports, connection to the hub), s
-FRAME_ROWS = 2000      # rows per frame to the child
+SOCKET_BUFFER_BYTES = 4 << 20  # asked for (the kernel may grant less): a block fits at once
 
 
 @dataclass(frozen=True)
@@ -66,24 +69,27 @@ class LiveTarget:
 @dataclass(frozen=True)
 class RunLabel:
     """What the view says about a run: its id (`safe/L1-1N/rep01`: the entity subtree), level
-    (1-based index, force amplitude N) and the sweep's length (s) for the progress."""
+    (1-based index, force amplitude N), the sweep's length (s) for the progress, and the run's
+    HDF5 file (its Welch FRF is computed from it at the run's end; "": none)."""
 
     run_id: str
     level_index: int = 1
     level_n: float = math.nan
     sweep_s: float = math.nan
+    run_file: str = ""
 
 
 @dataclass(frozen=True)
 class LiveViewFactory:
-    """`rig.campaign.SinkFactory`: one `LiveView` per planned run. Pickles (worker processes)."""
+    """`rig.campaign.SinkFactory`: one `LiveView` per planned run (and its run file, for the
+    Welch FRF). Pickles (worker processes)."""
 
     target: LiveTarget
     sweep_s: float = math.nan
 
-    def __call__(self, run: PlannedRun) -> list[LiveView]:
+    def __call__(self, run: PlannedRun, run_file: Path) -> list[LiveView]:
         return [LiveView(self.target, RunLabel(run.run_id, run.level_index, run.level_n,
-                                               self.sweep_s))]
+                                               self.sweep_s, str(run_file)))]
 
 
 def reachable(url: str, timeout_s: float = 0.2) -> bool:
@@ -104,8 +110,9 @@ class LiveView:
     opened its stream (about a second: imports, connection); `consume` hands it the rows
     over a socket (the sink thread blocks there, without the interpreter, if the child is slow:
     the ring then overtakes the view, never the loop); `end` sends the run's end and waits for the
-    child to flush. `rows` counts the rows handed over, `missed` those the ring overtook, `muted`
-    turns True if the child is gone (the run goes on without its live view).
+    child to flush. `rows` counts the rows handed over, `missed` those the ring overtook,
+    `streamed` (after `end`) those the child streamed (it drops the oldest blocks when it falls
+    behind), `muted` turns True if the child is gone (the run goes on without its live view).
     """
 
     name = "live"
@@ -117,6 +124,7 @@ class LiveView:
         self.path = run_path(label.run_id)
         self.rows = 0
         self.missed = 0
+        self.streamed = 0
         self.muted = False
         self._sock: socket.socket | None = None
         self._child: subprocess.Popen[bytes] | None = None
@@ -130,6 +138,8 @@ class LiveView:
         mode = "real time" if start.realtime else "virtual time"
         self._cycle_s = start.backend.cycle_s
         ours, theirs = socket.socketpair()
+        ours.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SOCKET_BUFFER_BYTES)
+        theirs.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, SOCKET_BUFFER_BYTES)
         env = dict(os.environ, RERUN_ANALYTICS="false")
         self._child = subprocess.Popen([sys.executable, "-m", "rig.live_stream",
                                         str(theirs.fileno())], pass_fds=(theirs.fileno(),),
@@ -158,17 +168,15 @@ class LiveView:
                          self.label.run_id, READY_TIMEOUT_S)
 
     def consume(self, rows: np.ndarray) -> None:
-        """Hand a block to the child (never raises: a failing live view does not stop a run)."""
+        """Hand a block to the child in one frame, from the ring's copy (never raises: a failing
+        live view does not stop a run)."""
         if self.muted or len(rows) == 0:
             return
         first = round(rows[0, _T] / self._cycle_s)
         self.missed += max(first - self._next_row, 0)
         self._next_row = first + len(rows)
-        for i in range(0, len(rows), FRAME_ROWS):
-            block = np.ascontiguousarray(rows[i:i + FRAME_ROWS], dtype=np.float64)
-            if not self._send(b"r", block.tobytes()):
-                return
-            self.rows += len(block)
+        if self._send(b"r", np.ascontiguousarray(rows, dtype=np.float64)):  # the ring's copy
+            self.rows += len(rows)
 
     def flush(self) -> None:
         """Nothing: the child streams as it goes."""
@@ -181,9 +189,11 @@ class LiveView:
         text = (f"{result.cycles} cycles, {result.bad_cycles} bad, lateness p99 "
                 f"{lat.p99_s * 1e6:.0f} us"
                 + (f", sink errors {result.sink_errors}" if result.sink_errors else ""))
-        self._send(b"c", json.dumps({"status": result.end_status, "text": text}).encode())
+        sent = self._send(b"c", json.dumps({"status": result.end_status, "text": text}).encode())
         sock, child, self._sock, self._child = self._sock, self._child, None, None
         if sock is not None:
+            if sent:
+                self._read_summary(sock, FLUSH_TIMEOUT_S + SEND_TIMEOUT_S)
             sock.close()
         if child is not None:
             try:
@@ -193,7 +203,18 @@ class LiveView:
                 child.kill()
                 child.wait()
 
-    def _send(self, kind: bytes, payload: bytes) -> bool:
+    def _read_summary(self, sock: socket.socket, timeout_s: float) -> None:
+        """The child's counts after its close (JSON {rows, missed}, then EOF): `streamed`."""
+        sock.settimeout(timeout_s)
+        parts = []
+        try:
+            while chunk := sock.recv(4096):
+                parts.append(chunk)
+            self.streamed = int(json.loads(b"".join(parts))["rows"])
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            _log.warning("live view: no counts from the child of %s (%s)", self.label.run_id, exc)
+
+    def _send(self, kind: bytes, payload: bytes | np.ndarray) -> bool:
         """One frame to the child; False (and muted) if it is gone or stuck."""
         from rig.live_stream import write_frame
 

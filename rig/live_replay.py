@@ -56,7 +56,7 @@ def label_of(run: Run) -> RunLabel:
     if sweep_s is None:
         sweep_s = len(run.samples) * run.cycle_s
     return RunLabel(run_id, int(meta.get("level_index", 1)),
-                    float(meta.get("level_n", math.nan)), sweep_s)
+                    float(meta.get("level_n", math.nan)), sweep_s, str(run.path))
 
 
 def replay(paths: Sequence[Path], target: LiveTarget) -> int:

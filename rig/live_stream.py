@@ -8,11 +8,20 @@ so that none of this work holds the loop's interpreter, and in process for repla
 The child reads frames from the socket FD: `o` + JSON {target, label, cycle_s, text} opens (the
 child answers one byte `k` once its stream is open), `r` + float64 rows (the width of
 `rig.channels`) streams, `c` + JSON {status, text} closes; it exits after the close or when the
-socket closes.
+socket closes. A reader thread (at the acquisition's priority) takes the frames off the socket as
+they come, so that the sink thread's write seldom waits; the streaming thread (niced) takes every
+block that has arrived at once, and if it falls more than `MAX_PENDING_ROWS` behind (virtual time),
+the oldest blocks are dropped here, counted and said in the events, instead of the ring
+overtaking the sink thread.
+
+The Welch FRF at the run's end is computed from the run's HDF5 file (`RunLabel.run_file`), which
+the recorder has closed by then (`rig.loop.run_once` ends the recorder before the other sinks):
+complete even when the view missed rows.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
@@ -20,20 +29,24 @@ import os
 import socket
 import struct
 import sys
+import threading
 import time
+from collections import deque
 from dataclasses import asdict
+from pathlib import Path
 
 import numpy as np
 import rerun as rr
 
-from analysis.frf import DEFAULT_RESOLUTION_HZ, FrfError, frf_with_coherence
+from analysis.dataset import RunFileError, read_run
+from analysis.frf import DEFAULT_RESOLUTION_HZ, FrfError, FrfEstimate, frf_with_coherence
 from rig.channels import CHANNELS, COLUMN
 from rig.live import LiveTarget, RunLabel, reachable
 from rig.live_blueprint import TIMELINE, blueprint, entity_path, level_color, run_path
 from rig.live_frf import LiveFrf
 
-__all__ = ["CHECK_S", "FLUSH_TIMEOUT_S", "Streamer", "open_message", "read_frame", "serve",
-           "write_frame"]
+__all__ = ["CHECK_S", "FLUSH_TIMEOUT_S", "MAX_PENDING_ROWS", "Streamer", "open_message",
+           "read_frame", "serve", "welch_frf", "write_frame"]
 
 _log = logging.getLogger("rig.live")
 _T, _DRIVE, _FORCE, _DISP, _FREQ, _PHASE, _TARGET, _AMP, _OK = (
@@ -41,33 +54,43 @@ _T, _DRIVE, _FORCE, _DISP, _FREQ, _PHASE, _TARGET, _AMP, _OK = (
                         "chirp_phase_rad", "target_force_n", "force_amplitude_n", "ok"))
 CHECK_S = 1.0          # how often the hub's port is checked, s
 FLUSH_TIMEOUT_S = 5.0  # the wait for the last data at the end of a run, s
+MAX_PENDING_ROWS = 20_000  # rows received and not yet streamed beyond which the oldest are dropped
 _HEADER = struct.Struct("<cQ")  # frame kind, payload length
 
 
-def write_frame(sock: socket.socket, kind: bytes, payload: bytes) -> None:
-    """One frame: kind (1 byte), length (8 bytes), payload."""
-    sock.sendall(_HEADER.pack(kind, len(payload)) + payload)
+def write_frame(sock: socket.socket, kind: bytes, payload: bytes | memoryview) -> None:
+    """One frame: kind (1 byte), length (8 bytes), payload; one system call (no copy of the
+    payload) unless the socket takes only part of it."""
+    view = memoryview(payload).cast("B")
+    parts = [memoryview(_HEADER.pack(kind, len(view))), view]
+    while parts:
+        sent = sock.sendmsg(parts)
+        while parts and sent >= len(parts[0]):
+            sent -= len(parts[0])
+            parts.pop(0)
+        if parts:
+            parts[0] = parts[0][sent:]
 
 
-def read_frame(sock: socket.socket) -> tuple[bytes, bytes] | None:
+def read_frame(sock: socket.socket) -> tuple[bytes, bytearray] | None:
     """The next frame, or None once the peer has closed."""
     head = _read_exactly(sock, _HEADER.size)
     if head is None:
         return None
-    kind, size = _HEADER.unpack(head)
+    kind, size = _HEADER.unpack(bytes(head))
     payload = _read_exactly(sock, size)
     return None if payload is None else (kind, payload)
 
 
-def _read_exactly(sock: socket.socket, size: int) -> bytes | None:
-    parts, left = [], size
-    while left:
-        chunk = sock.recv(min(left, 1 << 20))
-        if not chunk:
+def _read_exactly(sock: socket.socket, size: int) -> bytearray | None:
+    buffer = bytearray(size)
+    view, got = memoryview(buffer), 0
+    while got < size:
+        n = sock.recv_into(view[got:])
+        if n == 0:
             return None
-        parts.append(chunk)
-        left -= len(chunk)
-    return b"".join(parts)
+        got += n
+    return buffer
 
 
 def _durations(time_s: np.ndarray) -> np.ndarray:
@@ -101,8 +124,6 @@ class Streamer:
         self._next_decile = 1
         self._next_check = 0.0
         self._frf: LiveFrf | None = None
-        self._welch: list[np.ndarray] = []
-        self._freq_range = (math.inf, -math.inf)
 
     def open(self, cycle_s: float, text: str) -> None:
         """Create the stream to the hub, send the blueprint (following this run) and the start."""
@@ -144,11 +165,6 @@ class Streamer:
         self._faults(rows, t)
         self._progress(rows, t)
         self._live_frf(rows, t)
-        if self.missed == 0:
-            self._welch.append(rows[:, (_FORCE, _DISP)].copy())
-            freq = rows[:, _FREQ]
-            self._freq_range = (min(self._freq_range[0], float(freq.min())),
-                                max(self._freq_range[1], float(freq.max())))
 
     def _check_hub(self) -> None:
         """About every CHECK_S: is the hub still there? If not, go quiet (rerun's client would
@@ -234,22 +250,13 @@ class Streamer:
                    static=False)
 
     def _welch_frf(self, t_end: float) -> None:
-        """Welch H1 of the rows streamed (not if rows were missed): 0.05 Hz bins, coarser for
-        runs shorter than 80 s so that at least 7 segments fit."""
-        if self.missed:
-            self._event(t_end, f"no Welch FRF here: the live view missed {self.missed} rows "
-                               "(the run file has them all: rig analyze)", "WARN")
+        """The Welch FRF of the run file (`welch_frf`), whatever rows the view got."""
+        if not self.label.run_file:
+            self._event(t_end, "no Welch FRF here: no run file given", "WARN")
             return
-        if not self._welch:
-            return
-        data = np.concatenate(self._welch)
-        fs = 1.0 / self._cycle_s
-        lo, hi = max(self._freq_range[0], 0.0), min(self._freq_range[1], fs / 2)
         try:
-            est = frf_with_coherence(data[:, 0], data[:, 1], fs, band_hz=(lo, hi),
-                                     resolution_hz=max(DEFAULT_RESOLUTION_HZ,
-                                                       4.0 / (len(data) / fs)))
-        except FrfError as exc:
+            est = welch_frf(self.label.run_file)
+        except (FrfError, RunFileError, OSError) as exc:
             self._event(t_end, f"no Welch FRF for this run: {exc}", "WARN")
             return
         self._bars("welch_magnitude", "welch_phase", "welch_coherence", est.f_hz, est.h,
@@ -270,25 +277,88 @@ class Streamer:
                              static=static)
 
 
-def serve(sock: socket.socket) -> None:
-    """The child's loop: frames from `sock` into a `Streamer` until the close frame."""
-    streamer: Streamer | None = None
-    width = len(CHANNELS)
-    while (frame := read_frame(sock)) is not None:
-        kind, payload = frame
-        if kind == b"o":
-            msg = json.loads(payload)
-            streamer = Streamer(LiveTarget(**msg["target"]), RunLabel(**msg["label"]))
-            streamer.open(msg["cycle_s"], msg["text"])
-            sock.sendall(b"k")  # ready: the acquisition's loop may start
-        elif kind == b"r" and streamer is not None:
-            streamer.consume(np.frombuffer(payload).reshape(-1, width))
-        elif kind == b"c" and streamer is not None:
-            msg = json.loads(payload)
-            streamer.close(msg["status"], msg["text"])
-            return
-    if streamer is not None:  # the acquisition went away without a close
-        streamer.close("incomplete", "the acquisition process closed the live view")
+def welch_frf(run_file: str | Path) -> FrfEstimate:
+    """Welch H1 of a run file (`analysis.frf`): force to displacement over the chirp's band,
+    0.05 Hz bins, coarser for runs shorter than 80 s so that at least 7 segments fit."""
+    run = read_run(run_file)
+    fs = 1.0 / run.cycle_s
+    freq, force, disp = (np.ascontiguousarray(run.column(c))
+                         for c in ("chirp_freq_hz", "force_n", "displacement_m"))
+    del run  # the other columns: less memory at the peak of the FRF's
+    if len(freq) == 0:
+        raise FrfError(f"{run_file}: no rows")
+    band = (max(float(freq.min()), 0.0), min(float(freq.max()), fs / 2))
+    return frf_with_coherence(force, disp, fs, band_hz=band,
+                              resolution_hz=max(DEFAULT_RESOLUTION_HZ, 4.0 / (len(freq) / fs)))
+
+
+class _Inbox:
+    """Row blocks taken off the socket by a reader thread, for the streaming thread; at most
+    about `max_rows` are kept (the oldest blocks are dropped), then the close message."""
+
+    def __init__(self, max_rows: int) -> None:
+        self.max_rows = max_rows
+        self.closing: dict | None = None  # the close message (or EOF: incomplete)
+        self._blocks: deque[np.ndarray] = deque()
+        self._rows = 0
+        self._ready = threading.Condition()
+
+    def read_from(self, sock: socket.socket) -> None:
+        """The reader thread: row frames in until the close frame or EOF."""
+        width = len(CHANNELS)
+        closing = {"status": "incomplete", "text": "the acquisition process closed the live view"}
+        while (frame := read_frame(sock)) is not None:
+            kind, payload = frame
+            if kind == b"c":
+                closing = json.loads(payload)
+                break
+            if kind == b"r":
+                self._put(np.frombuffer(payload).reshape(-1, width))
+        with self._ready:
+            self.closing = closing
+            self._ready.notify()
+
+    def _put(self, rows: np.ndarray) -> None:
+        with self._ready:
+            self._blocks.append(rows)
+            self._rows += len(rows)
+            while self._rows > self.max_rows and len(self._blocks) > 1:
+                self._rows -= len(self._blocks.popleft())
+            self._ready.notify()
+
+    def take(self) -> np.ndarray | None:
+        """Every block that has arrived, as one (waits for one); None once closed and empty."""
+        with self._ready:
+            while not self._blocks and self.closing is None:
+                self._ready.wait()
+            if not self._blocks:
+                return None
+            blocks, self._blocks, self._rows = list(self._blocks), deque(), 0
+        return blocks[0] if len(blocks) == 1 else np.concatenate(blocks)
+
+
+def serve(sock: socket.socket, *, max_pending_rows: int = MAX_PENDING_ROWS) -> None:
+    """The child: the open frame, then the rows (`_Inbox`, from a reader thread) into a `Streamer`
+    until the close frame or EOF. The streaming thread is niced: on a busy machine the
+    acquisition's processes get the CPU first."""
+    frame = read_frame(sock)
+    if frame is None or frame[0] != b"o":
+        return
+    msg = json.loads(frame[1])
+    streamer = Streamer(LiveTarget(**msg["target"]), RunLabel(**msg["label"]))
+    inbox = _Inbox(max_pending_rows)
+    reader = threading.Thread(target=inbox.read_from, args=(sock,), name="live-reader",
+                              daemon=True)
+    reader.start()  # before os.nice: this thread keeps the acquisition's priority
+    os.nice(10)     # this thread (Linux: per thread) and rerun's threads, started from it
+    streamer.open(msg["cycle_s"], msg["text"])
+    sock.sendall(b"k")  # ready: the acquisition's loop may start
+    while (rows := inbox.take()) is not None:
+        streamer.consume(rows)
+    assert inbox.closing is not None
+    streamer.close(inbox.closing["status"], inbox.closing["text"])
+    with contextlib.suppress(OSError):  # what was streamed, for the acquisition's counts
+        sock.sendall(json.dumps({"rows": streamer.rows, "missed": streamer.missed}).encode())
 
 
 def open_message(target: LiveTarget, label: RunLabel, cycle_s: float, text: str) -> bytes:
@@ -299,7 +369,6 @@ def open_message(target: LiveTarget, label: RunLabel, cycle_s: float, text: str)
 
 if __name__ == "__main__":
     logging.basicConfig(level=logging.WARNING, format="%(message)s")
-    os.nice(10)  # below the acquisition: on a busy machine the loop's process gets the CPU first
     with socket.socket(fileno=int(sys.argv[1])) as child_end:
         serve(child_end)
     os._exit(0)  # do not wait for rerun's threads once the stream is flushed

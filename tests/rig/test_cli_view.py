@@ -130,9 +130,9 @@ def test_a_headless_viewer_renders_the_layout_without_errors(campaign: Path,
     try:
         time.sleep(1.0)
         shot = subprocess.run([rerun_binary(), str(rrd), "--screenshot-to", str(png),
-                               "--window-size", "1600x1000"], capture_output=True, text=True,
-                              timeout=120, env=dict(os.environ, DISPLAY=display,
-                                                    RERUN_ANALYTICS="false"))
+                               "--window-size", "1600x1000", "--port", "auto"],  # a new viewer
+                              capture_output=True, text=True, timeout=120,
+                              env=dict(os.environ, DISPLAY=display, RERUN_ANALYTICS="false"))
     finally:
         xvfb.terminate()
         xvfb.wait()

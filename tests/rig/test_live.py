@@ -130,7 +130,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Live
     with LiveHub(HubOptions(rrd=rrd, port=free_port())) as hub:
         target = hub.start("test-campaign")
         assert target is not None
-        view = LiveView(target, RunLabel("safe/L1-1N/rep01", 1, 1.0, chirp.total_s))
+        view = LiveView(target, RunLabel("safe/L1-1N/rep01", 1, 1.0, chirp.total_s, str(h5)))
         result = run_once(LinearBackend(keep_drives=False), stimulus,
                           Recorder(h5, config_yaml="", metadata={}), limits=LIMITS,
                           realtime=False, ramp_s=0.1, sinks=[view])
@@ -141,7 +141,8 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Live
 def test_the_rrd_holds_every_documented_entity_of_the_run(recorded) -> None:
     _, rrd, view = recorded
     found = read_rrd(rrd)
-    assert (view.missed, view.rows, view.muted) == (0, len(read_run(recorded[0]).samples), False)
+    n = len(read_run(recorded[0]).samples)
+    assert (view.missed, view.rows, view.streamed, view.muted) == (0, n, n, False)
     missing = [k for k in ENTITIES if entity_path(k, "safe/L1-1N/rep01") not in found]
     assert missing == []
     assert RrdReader(rrd).blueprints(), "the layout is sent with the recording"
@@ -216,15 +217,15 @@ def test_rows_the_lossy_reader_missed_are_counted_and_said(tmp_path: Path) -> No
     log = texts(read_rrd(rrd)["runs/r/events"])
     assert any("missed 40 rows before t = 0.140 s" in t for t in log)
     assert any(t.startswith("fault: 2 cycle(s) with stale inputs") for t in log)
-    assert log[-2].startswith("no Welch FRF here: the live view missed 40 rows")
+    assert log[-2] == "no Welch FRF here: no run file given"
     assert entity_path("welch_magnitude", "r") not in read_rrd(rrd)
 
 
 def test_the_factory_pickles_and_labels_each_run() -> None:
     factory = LiveViewFactory(LiveTarget("rerun+http://127.0.0.1:1/proxy", "c"), sweep_s=202.0)
-    (view,) = pickle.loads(pickle.dumps(factory))(PlannedRun("bolt", 3, 5.0, 7))
+    (view,) = pickle.loads(pickle.dumps(factory))(PlannedRun("bolt", 3, 5.0, 7), Path("r.h5"))
     assert (view.label, view.lossless, view.path) == (
-        RunLabel("bolt/L3-5N/rep07", 3, 5.0, 202.0), False, "runs/bolt/L3-5N/rep07")
+        RunLabel("bolt/L3-5N/rep07", 3, 5.0, 202.0, "r.h5"), False, "runs/bolt/L3-5N/rep07")
 
 
 @pytest.mark.parametrize(("options", "match"), [

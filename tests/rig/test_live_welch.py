@@ -1,0 +1,152 @@
+"""The live view's Welch FRF comes from the run file: a virtual-time simulated campaign streamed to
+.rrd has each run's Welch FRF equal to `analysis.frf` on its file, also when the view missed rows;
+the child drops its oldest blocks when it falls behind."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rerun.chunk import RrdReader
+
+from analysis.dataset import read_run
+from analysis.frf import frf_with_coherence
+from rig.campaign import Selection, run_campaign
+from rig.channels import CHANNELS, COLUMN
+from rig.config import load_campaign
+from rig.excitation import ChirpConfig, ControlConfig, Excitation
+from rig.fakes import LinearBackend
+from rig.live import RunLabel
+from rig.live_blueprint import entity_path
+from rig.live_hub import HubOptions, LiveHub, free_port, live_factory
+from rig.live_stream import Streamer, _Inbox
+from rig.loop import Limits, run_once
+from rig.recorder import Recorder
+
+ROOT = Path(__file__).parents[2]
+RUN_ID = "safe/L1-5N/rep01"
+CAMPAIGN = f"""\
+name: welch
+rig: {{backend: sim, plant: {ROOT / "configs/plant/pantograph.yaml"}, seed: 3}}
+scenarios:
+  - {{name: safe, damaged: false}}
+reference: safe
+levels_n: [5]
+repetitions: 1
+friction_force_n: 15
+chirp: {{f_start_hz: 0, f_stop_hz: 10, duration_s: 40, fade_in_s: 3, fade_out_s: 1}}
+limits: {{max_force_n: 60, max_displacement_m: 0.05, max_drive_v: 10,
+          max_drive_slew_v_per_s: 2000}}
+ramp_s: 0.2
+"""
+
+
+def reference_frf(h5: Path):
+    """`analysis.frf` on the file, as the docs say: the chirp's band, 0.05 Hz bins or coarser so
+    that 7 segments fit (4 / duration)."""
+    run = read_run(h5)
+    fs = 1.0 / run.cycle_s
+    freq = run.column("chirp_freq_hz")
+    return frf_with_coherence(run.column("force_n"), run.column("displacement_m"), fs,
+                              band_hz=(max(freq.min(), 0.0), min(freq.max(), fs / 2)),
+                              resolution_hz=max(0.05, 4.0 * fs / len(freq)))
+
+
+def welch_bars(rrd: Path, run_id: str) -> dict[str, tuple[bool, np.ndarray, np.ndarray]]:
+    """key -> (static, abscissa, values) of the Welch bar charts of `run_id`."""
+    out = {}
+    for chunk in RrdReader(rrd).stream():
+        for key in ("welch_magnitude", "welch_phase", "welch_coherence"):
+            if chunk.entity_path.lstrip("/") == entity_path(key, run_id):
+                batch = chunk.to_record_batch()
+                (tensor,) = batch.column("BarChart:values")[-1].as_py()
+                abscissa = batch.column("BarChart:abscissa")[-1].as_py()
+                (x,) = abscissa if isinstance(abscissa, list) else (abscissa,)
+                out[key] = (chunk.is_static, np.asarray(x["buffer"], dtype=float),
+                            np.asarray(tensor["buffer"], dtype=float))
+    return out
+
+
+def assert_welch_matches(rrd: Path, run_id: str, h5: Path) -> None:
+    ref = reference_frf(h5)
+    bars = welch_bars(rrd, run_id)
+    assert sorted(bars) == ["welch_coherence", "welch_magnitude", "welch_phase"]
+    for key, expected in (("welch_magnitude", 20 * np.log10(np.abs(ref.h))),
+                          ("welch_phase", np.degrees(np.angle(ref.h))),
+                          ("welch_coherence", ref.coherence)):
+        static, f_hz, values = bars[key]
+        assert static
+        np.testing.assert_allclose(f_hz, ref.f_hz, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(values, expected, rtol=0, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_a_virtual_time_simulated_campaign_has_its_welch_frf_in_the_rrd(tmp_path: Path) -> None:
+    path = tmp_path / "welch.yaml"
+    path.write_text(CAMPAIGN)
+    campaign = load_campaign(path)
+    rrd, out = tmp_path / "live.rrd", tmp_path / "out"
+    with live_factory(HubOptions(rrd=rrd, port=free_port()), "welch",
+                      campaign.spec.chirp.total_s) as sinks:
+        (summary,) = run_campaign(campaign, out=out, selection=Selection(), resume=False,
+                                  realtime=False, confirm=lambda _: True,
+                                  report=lambda *_: None, workers=1, sinks=sinks)
+    assert summary.status == "complete"
+    assert_welch_matches(rrd, RUN_ID, out / "runs" / f"{RUN_ID}.h5")
+
+
+def test_the_welch_frf_comes_from_the_file_when_the_view_missed_rows(tmp_path: Path) -> None:
+    h5 = tmp_path / "rep01.h5"
+    _record(h5)
+    run = read_run(h5)
+    rows = run.samples[:, [run.columns.index(c.name) for c in CHANNELS]]
+    rrd = tmp_path / "gap.rrd"
+    with LiveHub(HubOptions(rrd=rrd, port=free_port())) as hub:
+        target = hub.start("gap")
+        assert target is not None
+        view = Streamer(target, RunLabel("r", run_file=str(h5)))
+        view.open(run.cycle_s, "gap")
+        view.consume(rows[:2000])
+        view.consume(rows[5000:])  # 3000 rows missed
+        view.close("complete", "")
+    assert view.missed == 3000
+    assert_welch_matches(rrd, "r", h5)
+
+
+def test_a_run_file_that_cannot_be_read_is_said_in_the_events(tmp_path: Path) -> None:
+    rrd = tmp_path / "bad.rrd"
+    with LiveHub(HubOptions(rrd=rrd, port=free_port())) as hub:
+        target = hub.start("bad")
+        assert target is not None
+        view = Streamer(target, RunLabel("r", run_file=str(tmp_path / "none.h5")))
+        view.open(1e-3, "bad")
+        rows = np.zeros((100, len(CHANNELS)))
+        rows[:, COLUMN["time_s"]] = np.arange(100) * 1e-3
+        view.consume(rows)
+        view.close("complete", "")
+    log = [t for c in RrdReader(rrd).stream() if c.entity_path == "/runs/r/events"
+           for t in c.to_record_batch().column("TextLog:text").flatten().to_pylist()]
+    assert any(t.startswith("no Welch FRF for this run: ") and "none.h5" in t for t in log), log
+
+
+def test_the_child_s_inbox_keeps_the_newest_blocks_when_it_falls_behind() -> None:
+    inbox = _Inbox(max_rows=250)
+    blocks = [np.full((100, len(CHANNELS)), float(i)) for i in range(5)]
+    for b in blocks:
+        inbox._put(b)
+    taken = inbox.take()
+    assert taken is not None
+    # 500 rows came, at most 250 are kept: the newest whole blocks, 3 and 4
+    np.testing.assert_array_equal(taken[:, 0], np.repeat([3.0, 4.0], 100))
+    inbox._put(blocks[0])
+    assert inbox.take() is blocks[0]  # one block: handed over as it is, no copy
+
+
+def _record(path: Path) -> None:
+    chirp = ChirpConfig(f_start_hz=0.5, f_stop_hz=10.0, duration_s=12.0, fade_in_s=0.5,
+                        fade_out_s=0.2)
+    run_once(LinearBackend(keep_drives=False), Excitation(chirp, ControlConfig(), 1.0, 1e-3),
+             Recorder(path, config_yaml="", metadata={}),
+             limits=Limits(max_force_n=50.0, max_displacement_m=0.1, max_drive_v=5.0,
+                           max_drive_slew_v_per_s=1e4), realtime=False, ramp_s=0.1)
