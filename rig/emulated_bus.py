@@ -42,7 +42,7 @@ from rig.bus_config import load_bus
 if TYPE_CHECKING:
     from rig.config import Campaign
 
-__all__ = ["EmulatedBus", "Emulator", "EmulatorError", "emulated_link", "master_interface"]
+__all__ = ["EmulatedBus", "Emulator", "EmulatorError", "emulated_link"]
 
 READY_TIMEOUT_S = 30.0
 """How long the emulator may take to serve (imports, the plant's matrices): a few s here."""
@@ -155,7 +155,7 @@ class EmulatedBus:
                 emulator.stop()
 
 
-def master_interface(campaign: Campaign) -> str:
+def _master_interface(campaign: Campaign) -> str:
     """The master's interface of an ethercat campaign: `rig.interface` or the bus file's."""
     rig = campaign.spec.rig
     assert rig.bus is not None
@@ -173,14 +173,14 @@ def emulated_link(campaign: Campaign) -> Iterator[None]:
     from sim.ethercat.link import LinkError, link_kind, veth_down, veth_up
 
     _check(campaign)
-    master, slave = master_interface(campaign), emulator.interface
+    master, slave = _master_interface(campaign), emulator.interface
     made = link_kind(master) is None and link_kind(slave) is None
     try:
-        veth_up(master, slave)
-    except LinkError as exc:
-        raise EmulatorError(f"rig.emulator.interface: cannot bring up the veth pair {master} "
-                            f"(master) <-> {slave} (emulator): {exc}") from None
-    try:
+        try:
+            veth_up(master, slave)
+        except LinkError as exc:
+            raise EmulatorError(f"rig.emulator.interface: cannot bring up the veth pair "
+                                f"{master} (master) <-> {slave} (emulator): {exc}") from None
         busy = {n: serving(socket.if_nametoindex(n)) for n in (master, slave)}
         if any(busy.values()):
             raise EmulatorError(f"rig.emulator.interface: expected no EtherCAT socket on the veth "
