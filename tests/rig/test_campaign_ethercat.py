@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -286,6 +287,7 @@ def test_ctrl_c_or_a_killed_rig_acquire_leaves_no_emulator(tmp_path, link):
     assert link_kind(master) is None and link_kind(emulator) is None
 
     rig = _started(tmp_path / "kill", master, emulator)
+    (cmd,) = _our_emulators(emulator)
     rig.kill()                       # SIGKILL: nothing runs in rig acquire any more
     rig.wait()
     try:
@@ -293,8 +295,10 @@ def test_ctrl_c_or_a_killed_rig_acquire_leaves_no_emulator(tmp_path, link):
         while _our_emulators(emulator) and time.monotonic() < deadline:
             time.sleep(0.05)
         assert _our_emulators(emulator) == []  # its death signal stopped it
-    finally:
-        veth_down(master)            # the pair is left behind (documented)
+    finally:  # left behind (documented): the pair and the emulator's temporary folder
+        veth_down(master)
+        events = Path(cmd.split("--events ")[1].split()[0])
+        shutil.rmtree(events.parent)
 
 
 DURATION_S = 20.0  # per run: 23 s with the fades; 24 of the 25 bins coherent in both scenarios
