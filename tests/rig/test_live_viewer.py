@@ -39,7 +39,7 @@ reference: safe
 levels_n: [5]
 repetitions: 1
 friction_force_n: 15
-chirp: {{f_start_hz: 0, f_stop_hz: 10, duration_s: 12, fade_in_s: 2, fade_out_s: 1}}
+chirp: {{f_start_hz: 0, f_stop_hz: 10, duration_s: 8, fade_in_s: 2, fade_out_s: 1}}
 limits: {{max_force_n: 60, max_displacement_m: 0.05, max_drive_v: 10,
           max_drive_slew_v_per_s: 2000}}
 ramp_s: 0.2
@@ -92,12 +92,14 @@ def rerun_processes(marker: str) -> list[int]:
 
 
 def acquire(tmp_path: Path, env: dict[str, str]) -> subprocess.Popen[str]:
-    """`rig acquire` of the one-run campaign into tmp_path/out, started."""
+    """`rig acquire --realtime` of the one-run campaign into tmp_path/out, started. In real time,
+    as an operator watches the rig: the view streams every row (in virtual time its child drops
+    what it cannot stream)."""
     campaign = tmp_path / "viewer.yaml"
     campaign.write_text(CAMPAIGN)
     return subprocess.Popen([sys.executable, "-m", "rig", "acquire", str(campaign), "--yes",
-                             "--out", str(tmp_path / "out")], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                             "--realtime", "--out", str(tmp_path / "out")], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
 def child_env(marker: str, display: str | None) -> dict[str, str]:
