@@ -307,16 +307,20 @@ class _Inbox:
         """The reader thread: row frames in until the close frame or EOF."""
         width = len(CHANNELS)
         closing = {"status": "incomplete", "text": "the acquisition process closed the live view"}
-        while (frame := read_frame(sock)) is not None:
-            kind, payload = frame
-            if kind == b"c":
-                closing = json.loads(payload)
-                break
-            if kind == b"r":
-                self._put(np.frombuffer(payload).reshape(-1, width))
-        with self._ready:
-            self.closing = closing
-            self._ready.notify()
+        try:
+            while (frame := read_frame(sock)) is not None:
+                kind, payload = frame
+                if kind == b"c":
+                    closing = json.loads(payload)
+                    break
+                if kind == b"r":
+                    self._put(np.frombuffer(payload).reshape(-1, width))
+        except (OSError, ValueError) as exc:  # the acquisition went away mid-frame
+            closing["text"] += f" ({exc})"
+        finally:  # the streaming thread always gets its close
+            with self._ready:
+                self.closing = closing
+                self._ready.notify()
 
     def _put(self, rows: np.ndarray) -> None:
         with self._ready:

@@ -3,8 +3,11 @@ a run, read back with rerun's own reader and compared with the run's HDF5 file."
 
 from __future__ import annotations
 
+import json
 import math
 import pickle
+import socket
+import threading
 from collections import defaultdict
 from pathlib import Path
 
@@ -13,6 +16,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 from analysis.dataset import read_run
+from rig import live_stream
 from rig.channels import CHANNELS, COLUMN
 from rig.excitation import ChirpConfig, ControlConfig, Excitation
 from rig.fakes import LinearBackend
@@ -240,3 +244,30 @@ def test_hub_bad_options(options: HubOptions, match: str) -> None:
 def test_a_hub_asking_for_nothing_gives_no_target() -> None:
     with LiveHub(HubOptions()) as hub:
         assert hub.start("x") is None
+
+
+def test_the_child_closes_its_run_when_the_acquisition_goes_away(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A reset connection mid-run (the acquisition died) still closes the stream (incomplete) and
+    the child's thread returns, instead of waiting forever."""
+    real_read, calls = live_stream.read_frame, []
+
+    def read_then_reset(sock: socket.socket):
+        calls.append(1)
+        if len(calls) > 2:  # the open frame and one row frame, then the peer is gone
+            raise ConnectionResetError("reset by peer")
+        return real_read(sock)
+
+    monkeypatch.setattr(live_stream, "read_frame", read_then_reset)
+    ours, theirs = socket.socketpair()
+    child = threading.Thread(target=live_stream.serve, args=(theirs,), daemon=True)
+    child.start()  # (os.nice in serve: this thread only)
+    target = LiveTarget(f"rerun+http://127.0.0.1:{free_port()}/proxy", "nobody")
+    live_stream.write_frame(ours, b"o", live_stream.open_message(target, RunLabel("r"), 1e-3, ""))
+    assert ours.recv(1) == b"k"
+    rows = np.zeros((10, len(CHANNELS)))
+    rows[:, COLUMN["time_s"]] = np.arange(10) * 1e-3
+    live_stream.write_frame(ours, b"r", rows)
+    child.join(10.0)
+    assert not child.is_alive()
+    assert json.loads(ours.recv(4096)) == {"rows": 0, "missed": 0}  # muted: no hub
