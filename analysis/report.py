@@ -210,7 +210,7 @@ def _plan(plan: PlanComparison) -> str:
                            f"{decision_text(d)}</td>" for d in (p, m))
                  + f"<td class='{'bad' if r.agree is False else 'ok'}'>{agree}</td></tr>")
     return (out + f"<p>Predicted by <code>rig plan</code> ({_e(plan.path)}) from the plant model "
-            f"alone, before the runs: <b>{_e(plan.agreement())}</b>.</p>"
+            f"alone (no measured run): <b>{_e(plan.agreement())}</b>.</p>"
             f"<table>{head}{body}</table>")
 
 
