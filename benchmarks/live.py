@@ -64,7 +64,11 @@ class ChildPeak(threading.Thread):
         me = os.getpid()
         while not self.done:
             for task in Path(f"/proc/{me}/task").iterdir():
-                for pid in (task / "children").read_text().split():
+                try:
+                    children = (task / "children").read_text().split()
+                except OSError:  # the thread ended since the listing
+                    continue
+                for pid in children:
                     try:
                         if b"rig.live_stream" not in Path(f"/proc/{pid}/cmdline").read_bytes():
                             continue
