@@ -33,14 +33,11 @@ chirp:
   f_start_hz: 0.0
   f_stop_hz: 10.0
   duration_s: 100.0
-# The force loop learns each level's drive over the fifteen repetitions. Correcting at once from a
-# learned profile (the default) lets the profile drift at 1 and 3 N: on the safe pantograph at 1 N
-# the control error grew run after run, 1.1 -> 9.0 dB max by the 6th run and 70 dB by the 11th,
-# and runs above 3 dB are left out of the analysis. Over 4 windows (docs/control.md's advice for
-# low levels that scatter) it stayed at 0.8-1.4 dB max over 10 runs; `learning.memory: 4` also
-# held (0.9-1.6 dB).
-control:
-  correction_time_windows_learned: 4
+# The force loop learns each level's drive over the fifteen repetitions, correcting a learned
+# profile at once (the default). With the earlier exciter (0.5 / 0.4 N of actuator friction) that
+# drifted at 1 and 3 N and this file slowed it to 4 windows; with the present one (0.05 / 0.04 N)
+# the default is the better setting at every level (docs/control.md: 12 repetitions at 1 N stay
+# at 0.15-0.26 dB max, against 0.17-0.48 dB over 4 windows).
 limits:
   max_force_n: 60.0
   max_displacement_m: 0.05
