@@ -1,6 +1,6 @@
 """The campaign folder: where each run goes, the manifest, and the rules of `--resume`.
 
-Layout (documented in docs/campaign-folder.md)::
+Layout (also in docs/campaign-files.md, "The campaign folder")::
 
     OUT/
       manifest.json              campaign identity, the planned runs, the state of each
