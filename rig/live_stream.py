@@ -99,8 +99,11 @@ def _durations(time_s: np.ndarray) -> np.ndarray:
 
 
 def _db(values: np.ndarray) -> np.ndarray:
-    """20 log10 |values| (dB re 1 unit)."""
-    return 20.0 * np.log10(np.abs(values))
+    """20 log10 |values| (dB re 1 unit); NaN (no bar, no point) where a value is exactly 0, e.g.
+    a live-FRF bin whose displacement is still below one encoder count."""
+    with np.errstate(divide="ignore"):
+        db = 20.0 * np.log10(np.abs(values))
+    return np.where(np.isfinite(db), db, np.nan)
 
 
 class Streamer:

@@ -271,3 +271,14 @@ def test_the_child_closes_its_run_when_the_acquisition_goes_away(
     child.join(10.0)
     assert not child.is_alive()
     assert json.loads(ours.recv(4096)) == {"rows": 0, "missed": 0}  # muted: no hub
+
+
+def test_db_of_zero_is_nan_without_a_warning() -> None:
+    """A live-FRF bin still at exactly 0 (displacement below one count) is no bar, not -inf."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        db = live_stream._db(np.array([0.0, 1.0, -10.0, 1e-3 + 0j]))
+    assert np.isnan(db[0])
+    np.testing.assert_allclose(db[1:], [0.0, 20.0, -60.0], atol=1e-12)
