@@ -31,7 +31,7 @@ import math
 import signal
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import replace
 from typing import Annotated, Protocol, runtime_checkable
 
@@ -229,10 +229,15 @@ class _Loop:
             elif request.reason is None and stim.done:
                 request.finish()
             if request.reason is None:
-                new = self._step(step, force, drive, max_drive, max_step)
-                if new is not None:
-                    drive = new
-                    continue
+                try:
+                    new = step(force)
+                except Exception as exc:
+                    request.fail(f"stimulus failed: {describe_error(exc)}")
+                else:
+                    if not (abs(new) > max_drive or abs(new - drive) > max_step):
+                        drive = new
+                        continue
+                    self._refuse(new, drive)
             ramp_from, ramp_n = drive, ramp_cycles(drive, self.ramp_s, period,
                                                    lim.max_drive_slew_v_per_s)
             self.ramp_start_cycle, ramp_end = k, k + ramp_n
@@ -240,24 +245,15 @@ class _Loop:
                 return
             drive = ramp_from * (ramp_n - 1) / ramp_n
 
-    def _step(self, step: Callable[[float], float], force: float, drive: float, max_drive: float,
-              max_step: float) -> float | None:
-        """The stimulus's next drive, or None (and a stop request) if it fails or breaks a limit."""
-        try:
-            new = step(force)
-        except Exception as exc:
-            self.request.fail(f"stimulus failed: {describe_error(exc)}")
-            return None
-        if abs(new) > max_drive:
+    def _refuse(self, new: float, drive: float) -> None:
+        """The stop request for a next drive `new` (V) that breaks the drive or the slew limit."""
+        lim = self.limits
+        if abs(new) > lim.max_drive_v:
             self.request.abort(f"drive limit: |drive_v| = {abs(new):.4g} V > "
-                               f"max_drive_v = {max_drive:.4g} V")
-            return None
-        if abs(new - drive) > max_step:
+                               f"max_drive_v = {lim.max_drive_v:.4g} V")
+        else:
             self.request.abort(f"drive slew limit: {abs(new - drive) / self.period_s:.4g} V/s > "
-                               f"max_drive_slew_v_per_s = "
-                               f"{self.limits.max_drive_slew_v_per_s:.4g} V/s")
-            return None
-        return new
+                               f"max_drive_slew_v_per_s = {lim.max_drive_slew_v_per_s:.4g} V/s")
 
     def _ring_full(self) -> None:
         """A lossless sink is far behind: stop in real time, wait for it in virtual time."""

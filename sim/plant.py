@@ -27,6 +27,7 @@ import itertools
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
+from math import floor as _floor
 
 import numpy as np
 from numpy.typing import NDArray
@@ -49,22 +50,26 @@ _NOISE_BLOCK = 4096
 
 def _gaussian(seed: np.random.SeedSequence, std: float) -> Iterator[float]:
     """Seeded N(0, std^2) samples, drawn in blocks (one numpy draw per cycle would cost more
-    than the cycle's step); `next()` on it is cheap."""
+    than the cycle's step); `next()` on it is cheap (a C iterator over the block's list, no
+    generator resumed per sample)."""
     rng = np.random.default_rng(seed)
-    while True:
-        yield from (std * rng.standard_normal(_NOISE_BLOCK)).tolist()
+    return itertools.chain.from_iterable(
+        (std * rng.standard_normal(_NOISE_BLOCK)).tolist() for _ in itertools.repeat(None))
 
 
 def _hermite_root(ga: float, da: float, gb: float, db: float) -> float:
     """The root in [0, 1] of the cubic Hermite interpolant of values ga > 0 >= gb and slopes da,
     db (per unit interval): Newton from the secant estimate, the secant where Newton leaves."""
-    secant = ga / (ga - gb)
+    drop = ga - gb
+    secant = ga / drop
     x = secant
-    for _ in range(4):
-        x2, x3 = x * x, x * x * x
-        p = ((2 * x3 - 3 * x2 + 1) * ga + (x3 - 2 * x2 + x) * da + (3 * x2 - 2 * x3) * gb
-             + (x3 - x2) * db)
-        dp = (6 * x2 - 6 * x) * (ga - gb) + (3 * x2 - 4 * x + 1) * da + (3 * x2 - 2 * x) * db
+    for _ in range(4):  # float literals: float x float is CPython's fast path, int x float is not
+        x2 = x * x
+        x3 = x2 * x
+        p = ((2.0 * x3 - 3.0 * x2 + 1.0) * ga + (x3 - 2.0 * x2 + x) * da
+             + (3.0 * x2 - 2.0 * x3) * gb + (x3 - x2) * db)
+        dp = ((6.0 * x2 - 6.0 * x) * drop + (3.0 * x2 - 4.0 * x + 1.0) * da
+              + (3.0 * x2 - 2.0 * x) * db)
         if dp == 0.0:
             return secant
         x -= p / dp
@@ -127,7 +132,8 @@ class Plant:
                              "(a stinger or element too stiff)")
         self._nc = len(asm.contacts)
         self._piece_s = [self.cycle_s / (1 << level) for level in range(LEVELS + 1)]
-        self._inv_m = [1.0 / asm.mass[c.dof] for c in asm.contacts]
+        # Python floats, not numpy scalars: the event checks' arithmetic on them is 5x faster
+        self._inv_m = [1.0 / float(asm.mass[c.dof]) for c in asm.contacts]
         self._vel_index = [asm.vel(c.dof) for c in asm.contacts]
         self._pos_index = [asm.pos(c.dof) for c in asm.contacts]
         self._hold = asm.holding_rows()
@@ -206,7 +212,10 @@ class Plant:
         if not -self._dac_range <= u0 <= self._dac_range:  # also NaN
             u0 = self._saturate(u0)
         if self._dac_lsb:
-            u0 = min(math.floor(u0 * self._dac_per_v + 0.5), self._dac_max_code) * self._dac_lsb
+            code = _floor(u0 * self._dac_per_v + 0.5)
+            if code > self._dac_max_code:
+                code = self._dac_max_code
+            u0 = code * self._dac_lsb
         a, b = self._a, self._b
         a[0][0] = b[0][0] = u0
         ambient = 0.0
@@ -240,13 +249,13 @@ class Plant:
         if self._force_noisy:
             force += next(self._force_noise)
         if self._force_res:
-            force = math.floor(force * self._per_force_res + 0.5) * self._force_res
+            force = _floor(force * self._per_force_res + 0.5) * self._force_res
         r = self._force_range
         if not -r <= force <= r:
             force = r if force > r else -r
         x = obs[self._i_force + 1]
         if self._enc_res:
-            x = math.floor(x * self._per_enc_res + 0.5) * self._enc_res
+            x = _floor(x * self._per_enc_res + 0.5) * self._enc_res
         return force, x
 
     def _check(self, oa: list[float], ob: list[float], h: float) -> int:
