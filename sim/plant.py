@@ -184,11 +184,13 @@ class Plant:
         self._true_force = 0.0
         self._energy = [0.0, 0.0, 0.0, 0.0]  # input, viscous, friction, event
 
-    def _buffer(self) -> tuple[NDArray[np.float64], ...]:
-        """A state buffer [z; obs] and its views: (whole, z, the part a step writes, obs)."""
+    def _buffer(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                               NDArray[np.float64], memoryview]:
+        """A state buffer [z; obs] and its views: (whole, z, the part a step writes, obs), and the
+        whole as a memoryview for the per-cycle input writes (a third of numpy's cost each)."""
         nz, nu = self._asm.n_z, self._asm.n_inputs
         whole = np.zeros(nz + 3 * self._nc + 2)
-        return whole, whole[:nz], whole[nu:], whole[nz:]
+        return whole, whole[:nz], whole[nu:], whole[nz:], memoryview(whole)
 
     def _config_changed(self) -> None:
         """Fetch the cached matrices of the current stick configuration."""
@@ -217,10 +219,10 @@ class Plant:
                 code = self._dac_max_code
             u0 = code * self._dac_lsb
         a, b = self._a, self._b
-        a[0][0] = b[0][0] = u0
+        a[4][0] = b[4][0] = u0
         ambient = 0.0
         if self._ambient_noise:
-            ambient = a[0][1] = b[0][1] = next(self._ambient)
+            ambient = a[4][1] = b[4][1] = next(self._ambient)
         if u0 != self._u0 or ambient != self._ambient_n:
             du, dn = u0 - self._u0, ambient - self._ambient_n
             obs = self._obs
