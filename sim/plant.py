@@ -132,7 +132,7 @@ class Plant:
                              "(a stinger or element too stiff)")
         self._nc = len(asm.contacts)
         self._piece_s = [self.cycle_s / (1 << level) for level in range(LEVELS + 1)]
-        # Python floats, not numpy scalars: the event checks' arithmetic on them is 5x faster
+        # Python floats, not numpy scalars (slow in scalar arithmetic): the event checks use them
         self._inv_m = [1.0 / float(asm.mass[c.dof]) for c in asm.contacts]
         self._vel_index = [asm.vel(c.dof) for c in asm.contacts]
         self._pos_index = [asm.pos(c.dof) for c in asm.contacts]
