@@ -234,7 +234,7 @@ class _Loop:
                 except Exception as exc:
                     request.fail(f"stimulus failed: {describe_error(exc)}")
                 else:
-                    if not (abs(new) > max_drive or abs(new - drive) > max_step):
+                    if abs(new) <= max_drive and abs(new - drive) <= max_step:  # NaN: False
                         drive = new
                         continue
                     self._refuse(new, drive)
@@ -246,9 +246,12 @@ class _Loop:
             drive = ramp_from * (ramp_n - 1) / ramp_n
 
     def _refuse(self, new: float, drive: float) -> None:
-        """The stop request for a next drive `new` (V) that breaks the drive or the slew limit."""
+        """The stop request for a next drive `new` (V) that is not finite or breaks the drive or
+        the slew limit."""
         lim = self.limits
-        if abs(new) > lim.max_drive_v:
+        if not math.isfinite(new):
+            self.request.abort(f"drive limit: the stimulus gave a drive of {new} V")
+        elif abs(new) > lim.max_drive_v:
             self.request.abort(f"drive limit: |drive_v| = {abs(new):.4g} V > "
                                f"max_drive_v = {lim.max_drive_v:.4g} V")
         else:

@@ -282,6 +282,18 @@ def test_a_failing_stimulus_aborts_with_a_ramp() -> None:
     assert result.ramp_start_cycle == 201 and cap.col("drive_v")[-1] == 0.0
 
 
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_a_drive_that_is_not_finite_is_never_sent_and_aborts(bad: float) -> None:
+    class Diverges(SineStimulus):
+        def step(self, force_n: float) -> float:
+            return bad if self.steps == 200 else super().step(force_n)
+
+    result, backend, cap = run(stimulus=Diverges(amplitude_v=2.0, freq_hz=3.0, duration_s=1.0))
+    assert result.end_status == f"aborted: drive limit: the stimulus gave a drive of {bad} V"
+    assert result.ramp_start_cycle == 201 and cap.col("drive_v")[-1] == 0.0
+    assert backend.drives is not None and all(math.isfinite(v) for v in backend.drives)
+
+
 def test_control_quality_is_asked_from_a_stimulus_that_reports_it() -> None:
     class Reports(SineStimulus):
         def control_quality_db(self) -> tuple[float, float]:
