@@ -27,9 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import struct
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -42,6 +40,7 @@ sys.path.insert(0, str(ROOT))
 from rig.backends.base import BackendError  # noqa: E402
 from rig.backends.ethercat import EthercatBackend  # noqa: E402
 from rig.bus_config import load_bus  # noqa: E402
+from rig.emulated_bus import Emulator  # noqa: E402
 from rig.timing import Pacer  # noqa: E402
 from sim.ethercat.binding import LinearPlant, ProcessBinding  # noqa: E402
 from sim.ethercat.esc import SlaveController  # noqa: E402
@@ -178,12 +177,10 @@ def over_veth(seconds: float, rates: list[float], rate_seconds: float,
     master, emulator = f"ecm{tag}b", f"ecs{tag}b"
     veth_up(master, emulator)
     rt = [] if realtime is None else ["--realtime", str(min(99, realtime + 10))]
-    proc = subprocess.Popen([sys.executable, "-m", "sim.ethercat", "--iface", emulator, "--bus",
-                             str(BUS), *rt], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    served = Emulator(emulator, BUS, *rt)  # ready (serving) once constructed
     if realtime is not None:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(realtime))
     try:
-        proc.stdout.readline()  # "ready"
         out: dict[str, object] = {"cycle_1khz": _run_at(1000.0, seconds, master)}
         results = [_run_at(r, rate_seconds, master) for r in rates]
         out["rates"] = results
@@ -193,8 +190,7 @@ def over_veth(seconds: float, rates: list[float], rate_seconds: float,
         out["highest_rate_without_loss_hz"] = max(held) if held else None
         return out
     finally:
-        proc.send_signal(signal.SIGTERM)
-        proc.wait(timeout=10)
+        served.stop()
         veth_down(master)
 
 
