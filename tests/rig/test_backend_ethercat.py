@@ -231,17 +231,22 @@ def test_a_late_reply_is_taken_within_the_receive_timeout_and_lost_after_it(link
 
 
 def _kernel_wait_s() -> float:
-    """Median time of an empty `recv` on a packet socket with SOEM's 1 us SO_RCVTIMEO, s."""
+    """Shortest of 10 empty `recv`s on a packet socket with SOEM's 1 us SO_RCVTIMEO, s.
+
+    The kernel rounds the timeout up to whole jiffies and a wait ends on a tick, so one wait
+    takes one to three jiffies (4-12 ms at HZ 250, seen in CI): the shortest is the floor that
+    every blocking wait reaches, the median is not (it mixes 8 and 12 ms waits).
+    """
     sock = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(0x88B5))  # unused type
     try:
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, struct.pack("ll", 0, 1))
         waits = []
-        for _ in range(5):
+        for _ in range(10):
             t0 = time.perf_counter()
             with pytest.raises(BlockingIOError):
                 sock.recv(64)
             waits.append(time.perf_counter() - t0)
-        return statistics.median(waits)
+        return min(waits)
     finally:
         sock.close()
 
@@ -265,7 +270,11 @@ def test_a_lost_frame_costs_the_receive_timeout_not_a_kernel_tick(link, emulate)
     # the 20 lost frames are the slowest exchanges of each half
     fast, slow = sorted(patched)[-20:], sorted(unpatched)[-20:]
     assert timeout_s <= statistics.median(fast) < timeout_s + 1e-3, fast
-    assert statistics.median(slow) >= 0.9 * _kernel_wait_s(), slow
+    tick_s = _kernel_wait_s()
+    if tick_s < 3 * timeout_s:
+        pytest.skip(f"this kernel's blocking wait ({tick_s * 1e3:.2f} ms) is too close to the "
+                    f"receive timeout ({timeout_s * 1e3:.2f} ms) to tell the two paths apart")
+    assert statistics.median(slow) >= 0.9 * tick_s, (slow, tick_s)
 
 
 @pytest.mark.parametrize("fault, match", [
