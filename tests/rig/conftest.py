@@ -1,5 +1,9 @@
-"""Fixtures shared by the tests over the emulated EtherCAT segment (root).
+"""Fixtures shared by the `rig` tests.
 
+`sim_campaign(name, seed=..., ...)`: writes a small campaign on the simulated pantograph to
+tmp_path/NAME.yaml and returns its path (one text for every test that runs a campaign).
+
+Over the emulated EtherCAT segment (root):
 `link`: a veth pair (master end, emulator end) made for the test module, removed after it; skipped
 with the reason where it cannot be made. `emulate(bus, *args)`: starts `python -m sim.ethercat` on
 the emulator's end (extra command-line arguments: `--plant`, `--fault`, ...; `REALTIME` unless they
@@ -19,6 +23,41 @@ from sim.ethercat.link import LinkError, veth_down, veth_up
 
 ROOT = Path(__file__).resolve().parents[2]
 REFERENCE = ROOT / "configs/rig/reference.yaml"
+PANTOGRAPH = ROOT / "configs/plant/pantograph.yaml"
+
+
+def campaign_text(name: str, *, seed: int, scenarios: tuple[str, ...] = ("safe",),
+                  levels_n: tuple[float, ...] = (5,), repetitions: int = 1,
+                  duration_s: float = 24, fade_in_s: float = 3,
+                  friction_force_n: float | None = 15) -> str:
+    """A campaign on the simulated pantograph: every scenario but "safe" is damaged, "safe" is the
+    reference; chirp 0-10 Hz over duration_s s with fade_out_s 1 s; the demo's limits."""
+    lines = [f"name: {name}",
+             f"rig: {{backend: sim, plant: {PANTOGRAPH}, seed: {seed}}}",
+             "scenarios:",
+             *(f"  - {{name: {s}, damaged: {str(s != 'safe').lower()}}}" for s in scenarios),
+             "reference: safe",
+             f"levels_n: [{', '.join(str(q) for q in levels_n)}]",
+             f"repetitions: {repetitions}",
+             *([f"friction_force_n: {friction_force_n}"] if friction_force_n is not None else []),
+             f"chirp: {{f_start_hz: 0, f_stop_hz: 10, duration_s: {duration_s}, "
+             f"fade_in_s: {fade_in_s}, fade_out_s: 1}}",
+             "limits: {max_force_n: 60, max_displacement_m: 0.05, max_drive_v: 10,",
+             "         max_drive_slew_v_per_s: 2000}",
+             "ramp_s: 0.2"]
+    return "\n".join(lines) + "\n"
+
+
+@pytest.fixture
+def sim_campaign(tmp_path):
+    """`write(name, **campaign_text's keywords) -> Path`: the campaign in tmp_path/NAME.yaml."""
+
+    def write(name: str, **kw) -> Path:
+        path = tmp_path / f"{name}.yaml"
+        path.write_text(campaign_text(name, **kw))
+        return path
+
+    return write
 
 
 @pytest.fixture(scope="module")

@@ -15,29 +15,12 @@ from rig.campaign import Selection, run_campaign
 from rig.config import load_campaign
 from rig.manifest import FolderError
 
-ROOT = Path(__file__).parents[2]
 
-CAMPAIGN = f"""\
-name: short
-rig: {{backend: sim, plant: {ROOT / "configs/plant/pantograph.yaml"}, seed: 2}}
-scenarios:
-  - {{name: safe, damaged: false}}
-  - {{name: bolt-removed, damaged: true}}
-reference: safe
-levels_n: [5]
-repetitions: 2
-friction_force_n: 15
-chirp: {{f_start_hz: 0, f_stop_hz: 10, duration_s: 24, fade_in_s: 3, fade_out_s: 1}}
-limits: {{max_force_n: 60, max_displacement_m: 0.05, max_drive_v: 10,
-          max_drive_slew_v_per_s: 2000}}
-ramp_s: 0.2
-"""
-
-
-def _campaign(tmp_path: Path, text: str = CAMPAIGN) -> Path:
-    path = tmp_path / "short.yaml"
-    path.write_text(text)
-    return path
+@pytest.fixture
+def short(sim_campaign):
+    """`short(**changes) -> Path`: two scenarios at 5 N, two repetitions of a 24 s chirp."""
+    return lambda **kw: sim_campaign("short", **{"seed": 2, "scenarios": ("safe", "bolt-removed"),
+                                                 "repetitions": 2, **kw})
 
 
 def _run(path: Path, out: Path, *, resume: bool = False, workers: int = 1,
@@ -50,8 +33,8 @@ def _run(path: Path, out: Path, *, resume: bool = False, workers: int = 1,
     return summaries
 
 
-def test_runs_learn_and_resume_without_overwriting(tmp_path: Path) -> None:
-    path, out = _campaign(tmp_path), tmp_path / "out"
+def test_runs_learn_and_resume_without_overwriting(tmp_path: Path, short) -> None:
+    path, out = short(), tmp_path / "out"
     summaries = _run(path, out, selection=Selection(scenarios=["safe"]))
     assert [s.status for s in summaries] == ["complete", "complete"]
     run = read_run(out / "runs/safe/L1-5N/rep02.h5")
@@ -69,16 +52,16 @@ def test_runs_learn_and_resume_without_overwriting(tmp_path: Path) -> None:
     assert (out / "runs/safe/L1-5N/rep01.h5").stat().st_mtime_ns == before
 
 
-def test_a_folder_of_another_campaign_is_refused(tmp_path: Path) -> None:
+def test_a_folder_of_another_campaign_is_refused(tmp_path: Path, short) -> None:
     out = tmp_path / "out"
-    _run(_campaign(tmp_path), out, selection=Selection(scenarios=["safe"], repetitions=1))
-    other = _campaign(tmp_path, CAMPAIGN.replace("seed: 2", "seed: 3"))
+    _run(short(), out, selection=Selection(scenarios=["safe"], repetitions=1))
+    other = short(seed=3)
     with pytest.raises(FolderError, match="another campaign"):
         _run(other, out, resume=True)
 
 
-def test_parallel_workers_give_the_same_runs_as_serial(tmp_path: Path) -> None:
-    path = _campaign(tmp_path)
+def test_parallel_workers_give_the_same_runs_as_serial(tmp_path: Path, short) -> None:
+    path = short()
     sel = Selection(repetitions=1)
     serial = _run(path, tmp_path / "serial", selection=sel, workers=1)
     parallel = _run(path, tmp_path / "parallel", selection=sel, workers=2)
@@ -89,9 +72,9 @@ def test_parallel_workers_give_the_same_runs_as_serial(tmp_path: Path) -> None:
         assert (a.column("force_n") == b.column("force_n")).all()   # same seed, same run
 
 
-def test_ctrl_c_ramps_down_records_the_abort_and_resume_finishes(tmp_path: Path) -> None:
+def test_ctrl_c_ramps_down_records_the_abort_and_resume_finishes(tmp_path: Path, short) -> None:
     # a long chirp, so that the first run is still going when the signal comes
-    path = _campaign(tmp_path, CAMPAIGN.replace("duration_s: 24", "duration_s: 400"))
+    path = short(duration_s=400)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "rig", "acquire", str(path), "--out", str(out), "--yes",
            "--workers", "1", "--scenario", "safe"]
@@ -116,8 +99,8 @@ def test_ctrl_c_ramps_down_records_the_abort_and_resume_finishes(tmp_path: Path)
     assert len(list((out / "aside").glob("*.h5"))) == 1      # the aborted file kept, not deleted
 
 
-def test_a_bad_campaign_file_exits_2_naming_the_key(tmp_path: Path) -> None:
-    path = _campaign(tmp_path, CAMPAIGN.replace("repetitions: 2", "repetitions: -2"))
+def test_a_bad_campaign_file_exits_2_naming_the_key(tmp_path: Path, short) -> None:
+    path = short(repetitions=-2)
     proc = subprocess.run([sys.executable, "-m", "rig", "acquire", str(path), "--out",
                            str(tmp_path / "out")], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2

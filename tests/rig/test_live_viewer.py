@@ -27,25 +27,15 @@ from analysis.dataset import read_run
 from rig.live import reachable
 from rig.live_hub import HubOptions
 
-ROOT = Path(__file__).parents[2]
 VIEWER_URL = f"rerun+http://127.0.0.1:{HubOptions().port}/proxy"  # rig acquire's viewer port
 SCREEN = (1600, 1000)  # the Xvfb screen, pixels
-CAMPAIGN = f"""\
-name: viewer
-rig: {{backend: sim, plant: {ROOT / "configs/plant/pantograph.yaml"}, seed: 4}}
-scenarios:
-  - {{name: safe, damaged: false}}
-reference: safe
-levels_n: [5]
-repetitions: 1
-friction_force_n: 15
-chirp: {{f_start_hz: 0, f_stop_hz: 10, duration_s: 8, fade_in_s: 2, fade_out_s: 1}}
-limits: {{max_force_n: 60, max_displacement_m: 0.05, max_drive_v: 10,
-          max_drive_slew_v_per_s: 2000}}
-ramp_s: 0.2
-"""
-
 pytestmark = pytest.mark.slow
+
+
+@pytest.fixture
+def one_run(sim_campaign) -> Path:
+    """One run at 5 N, an 8 s chirp."""
+    return sim_campaign("viewer", seed=4, duration_s=8, fade_in_s=2)
 
 
 def viewer_connections() -> dict[int, int]:
@@ -91,12 +81,10 @@ def rerun_processes(marker: str) -> list[int]:
     return out
 
 
-def acquire(tmp_path: Path, env: dict[str, str]) -> subprocess.Popen[str]:
-    """`rig acquire --realtime` of the one-run campaign into tmp_path/out, started. In real time,
-    as an operator watches the rig: the view streams every row (in virtual time its child drops
-    what it cannot stream)."""
-    campaign = tmp_path / "viewer.yaml"
-    campaign.write_text(CAMPAIGN)
+def acquire(campaign: Path, tmp_path: Path, env: dict[str, str]) -> subprocess.Popen[str]:
+    """`rig acquire --realtime` of the campaign into tmp_path/out, started. In real time, as an
+    operator watches the rig: the view streams every row (in virtual time its child drops what it
+    cannot stream)."""
     return subprocess.Popen([sys.executable, "-m", "rig", "acquire", str(campaign), "--yes",
                              "--realtime", "--out", str(tmp_path / "out")], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -139,11 +127,11 @@ def viewer_port_free():
                     reason="no Xvfb (apt-get install xvfb mesa-vulkan-drivers)")
 @pytest.mark.skipif(shutil.which("ss") is None, reason="no ss (iproute2) to see the connection")
 def test_acquire_spawns_a_viewer_on_a_display_and_it_receives_the_run(
-        tmp_path: Path, xvfb: str, viewer_port_free: None) -> None:
+        tmp_path: Path, one_run: Path, xvfb: str, viewer_port_free: None) -> None:
     marker = uuid.uuid4().hex
     received: dict[int, int] = {}
     try:
-        proc = acquire(tmp_path, child_env(marker, xvfb))
+        proc = acquire(one_run, tmp_path, child_env(marker, xvfb))
         while proc.poll() is None:  # while it runs: the viewer's connections on its port
             for pid, n in viewer_connections().items():
                 received[pid] = max(received.get(pid, 0), n)
@@ -164,10 +152,11 @@ def test_acquire_spawns_a_viewer_on_a_display_and_it_receives_the_run(
             os.kill(pid, signal.SIGTERM)
 
 
-def test_acquire_without_a_display_spawns_no_viewer_and_runs(tmp_path: Path) -> None:
+def test_acquire_without_a_display_spawns_no_viewer_and_runs(tmp_path: Path,
+                                                             one_run: Path) -> None:
     marker = uuid.uuid4().hex
     try:
-        proc = acquire(tmp_path, child_env(marker, None))
+        proc = acquire(one_run, tmp_path, child_env(marker, None))
         _, stderr = proc.communicate(timeout=300)
         assert proc.returncode == 0, stderr[-2000:]
         assert rerun_processes(marker) == []

@@ -24,23 +24,7 @@ from rig.live_stream import Streamer, _Inbox
 from rig.loop import Limits, run_once
 from rig.recorder import Recorder
 
-ROOT = Path(__file__).parents[2]
 RUN_ID = "safe/L1-5N/rep01"
-CAMPAIGN = f"""\
-name: welch
-rig: {{backend: sim, plant: {ROOT / "configs/plant/pantograph.yaml"}, seed: 3}}
-scenarios:
-  - {{name: safe, damaged: false}}
-reference: safe
-levels_n: [5]
-repetitions: 1
-friction_force_n: 15
-chirp: {{f_start_hz: 0, f_stop_hz: 10, duration_s: 40, fade_in_s: 3, fade_out_s: 1}}
-limits: {{max_force_n: 60, max_displacement_m: 0.05, max_drive_v: 10,
-          max_drive_slew_v_per_s: 2000}}
-ramp_s: 0.2
-"""
-
 
 def reference_frf(h5: Path):
     """`analysis.frf` on the file, as the docs say: the chirp's band, 0.05 Hz bins or coarser so
@@ -82,9 +66,9 @@ def assert_welch_matches(rrd: Path, run_id: str, h5: Path) -> None:
 
 
 @pytest.mark.slow
-def test_a_virtual_time_simulated_campaign_has_its_welch_frf_in_the_rrd(tmp_path: Path) -> None:
-    path = tmp_path / "welch.yaml"
-    path.write_text(CAMPAIGN)
+def test_a_virtual_time_simulated_campaign_has_its_welch_frf_in_the_rrd(tmp_path: Path,
+                                                                        sim_campaign) -> None:
+    path = sim_campaign("welch", seed=3, duration_s=40)
     campaign = load_campaign(path)
     rrd, out = tmp_path / "live.rrd", tmp_path / "out"
     with live_factory(HubOptions(rrd=rrd, port=free_port()), "welch",

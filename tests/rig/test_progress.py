@@ -16,23 +16,6 @@ from rig.config import load_campaign
 from rig.manifest import plan_runs
 from rig.run_progress import ProgressSink, RunProgress, post_to
 
-ROOT = Path(__file__).parents[2]
-
-CAMPAIGN = f"""\
-name: progress
-rig: {{backend: sim, plant: {ROOT / "configs/plant/pantograph.yaml"}, seed: 2}}
-scenarios:
-  - {{name: safe, damaged: false}}
-  - {{name: bolt-removed, damaged: true}}
-reference: safe
-levels_n: [3, 5]
-repetitions: 2
-chirp: {{f_start_hz: 0, f_stop_hz: 10, duration_s: 24, fade_in_s: 3, fade_out_s: 1}}
-limits: {{max_force_n: 60, max_displacement_m: 0.05, max_drive_v: 10,
-          max_drive_slew_v_per_s: 2000}}
-ramp_s: 0.2
-"""
-
 PLAN = plan_runs(["safe", "bolt-removed"], [1.0, 3.0, 5.0, 7.0], 3)
 
 
@@ -129,11 +112,17 @@ def test_posting_to_a_full_channel_drops_the_update_instead_of_waiting() -> None
     assert channel.get_nowait() == first and channel.empty()
 
 
+@pytest.fixture
+def two_by_two(sim_campaign) -> Path:
+    """Two scenarios x levels 3 and 5 N x two repetitions of a 24 s chirp, no friction force."""
+    return sim_campaign("progress", seed=2, scenarios=("safe", "bolt-removed"), levels_n=(3, 5),
+                        repetitions=2, friction_force_n=None)
+
+
 @pytest.mark.parametrize("workers", [1, 2])
-def test_a_report_that_blocks_on_progress_does_not_stall_the_runs(tmp_path: Path,
+def test_a_report_that_blocks_on_progress_does_not_stall_the_runs(tmp_path: Path, two_by_two,
                                                                   workers: int) -> None:
-    path = tmp_path / "progress.yaml"
-    path.write_text(CAMPAIGN)
+    path = two_by_two
     entered, release = threading.Event(), threading.Event()
     seen: list[tuple[str, object]] = []
 
@@ -159,9 +148,8 @@ def test_a_report_that_blocks_on_progress_does_not_stall_the_runs(tmp_path: Path
     assert [k for k, _ in seen].count("progress") == 1   # the relay stayed blocked in it
 
 
-def test_a_campaign_reports_its_running_run_on_the_line(tmp_path: Path) -> None:
-    path = tmp_path / "progress.yaml"
-    path.write_text(CAMPAIGN)
+def test_a_campaign_reports_its_running_run_on_the_line(tmp_path: Path, two_by_two) -> None:
+    path = two_by_two
     updates: list[RunProgress] = []
     lines: list[str] = []
     progress = Progress(2, 2, stream=io.StringIO(), tty=True, width=400)
