@@ -7,7 +7,8 @@
 - `view` alone: the viewer is the hub (it listens on `port`; a viewer already there is reused).
 
 A hub runs in its own process, so its memory is bounded by its limits, whoever connects or not.
-`close()` stops the server (SIGINT: rerun finishes the file) and leaves the viewer open.
+`close()` stops the server (SIGINT), gives the .rrd file rerun's footer (`rerun rrd migrate`) and
+leaves the viewer open.
 """
 
 from __future__ import annotations
@@ -16,7 +17,9 @@ import os
 import signal
 import socket
 import subprocess
+import sys
 import time
+import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -26,8 +29,8 @@ import rerun_cli
 
 from rig.live import LiveTarget, LiveViewFactory, reachable
 
-__all__ = ["HubError", "HubOptions", "LiveHub", "can_spawn_viewer", "free_port", "live_factory",
-           "rerun_binary"]
+__all__ = ["HubError", "HubOptions", "LiveHub", "add_rrd_footer", "can_spawn_viewer", "free_port",
+           "live_factory", "rerun_binary"]
 
 START_TIMEOUT_S = 15.0
 STOP_TIMEOUT_S = 10.0
@@ -117,7 +120,8 @@ class LiveHub:
         return LiveTarget(self.url, recording_id)
 
     def close(self) -> None:
-        """Stop the server (the .rrd file is complete once this returns); the viewer stays."""
+        """Stop the server (the .rrd file is complete once this returns); the viewer stays.
+        A footer that could not be added is said on stderr: the recording is all there anyway."""
         server, self.server = self.server, None
         if server is None or server.poll() is not None:
             return
@@ -129,6 +133,9 @@ class LiveHub:
         except subprocess.TimeoutExpired:
             server.kill()
             server.wait()
+        problem = add_rrd_footer(self.options.rrd) if self.options.rrd is not None else ""
+        if problem:
+            print(f"warning: {problem}", file=sys.stderr)
 
     def __enter__(self) -> LiveHub:
         return self
@@ -157,6 +164,54 @@ class LiveHub:
             time.sleep(0.05)
         process.kill()
         raise HubError(f"{what}: expected to listen on {self.url} within {START_TIMEOUT_S} s")
+
+
+def add_rrd_footer(path: Path) -> str:
+    """Rewrite the .rrd file that `rerun --save` wrote with rerun's footer (the manifest of its
+    chunks): the server streams messages to the file and stops without one, so rerun's reader
+    warns and falls back to a scan of the whole file.
+
+    `rerun rrd migrate` writes the footer (`rrd route` writes an empty one). It renames its input
+    to NAME.backup.rrd and writes a new file, so it is run on a second hard link to the file: the
+    file itself is never opened for writing, and is replaced only by a complete rewrite that reads
+    back with a recording in it. On any failure the file stays as it was and the reason is
+    returned ("" on success)."""
+    if not path.exists():
+        return ""
+    work = path.with_name(f".{path.stem}.footer.rrd")
+    backup = path.with_name(f".{path.stem}.footer.backup.rrd")
+    for stale in (work, backup):
+        stale.unlink(missing_ok=True)
+    try:
+        os.link(path, work)
+        done = subprocess.run([rerun_binary(), "rrd", "migrate", str(work)],
+                              stdin=subprocess.DEVNULL, capture_output=True, text=True,
+                              timeout=STOP_TIMEOUT_S + path.stat().st_size / 20e6,
+                              env=dict(os.environ, RERUN_ANALYTICS="false"))
+        if done.returncode != 0 or not backup.exists():
+            tail = (done.stderr.strip() or done.stdout.strip()).splitlines()[-1:]
+            return f"{path}: left without a footer (rerun rrd migrate: {tail or done.returncode})"
+        if not _has_recording(work):
+            return f"{path}: left without a footer (the rewrite holds no recording)"
+        os.replace(work, path)
+        return ""
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return f"{path}: left without a footer ({exc})"
+    finally:
+        for temporary in (work, backup):
+            temporary.unlink(missing_ok=True)
+
+
+def _has_recording(path: Path) -> bool:
+    """`path` has a footer whose manifest lists a recording (what `RrdReader.store()` needs)."""
+    from rerun.chunk import RrdReader  # rerun's reader: only here, at the end of a command
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # "no footer" is a RerunWarning: not a recording here
+        try:
+            return bool(RrdReader(path).recordings())
+        except (Warning, ValueError, OSError):
+            return False
 
 
 def _wait_until_settled(path: Path, quiet_s: float = 0.5, timeout_s: float = STOP_TIMEOUT_S

@@ -23,7 +23,7 @@ from rig.fakes import LinearBackend
 from rig.live import LiveTarget, LiveView, LiveViewFactory, RunLabel
 from rig.live_blueprint import ENTITIES, entity_path
 from rig.live_frf import LiveFrf, LiveFrfError
-from rig.live_hub import HubError, HubOptions, LiveHub, free_port
+from rig.live_hub import HubError, HubOptions, LiveHub, add_rrd_footer, free_port
 from rig.live_stream import Streamer
 from rig.loop import Limits, run_once
 from rig.manifest import PlannedRun
@@ -282,3 +282,14 @@ def test_db_of_zero_is_nan_without_a_warning() -> None:
         db = live_stream._db(np.array([0.0, 1.0, -10.0, 1e-3 + 0j]))
     assert np.isnan(db[0])
     np.testing.assert_allclose(db[1:], [0.0, 20.0, -60.0], atol=1e-12)
+
+
+def test_a_file_that_cannot_get_a_footer_is_left_as_it_was_and_said(tmp_path: Path) -> None:
+    # the success path: every .rrd file the hub writes in these tests is read with rerun's
+    # "no footer" warning as an error (pyproject.toml)
+    path = tmp_path / "campaign.rrd"
+    path.write_bytes(b"not an rrd file" * 100)
+    problem = add_rrd_footer(path)
+    assert problem.startswith(f"{path}: left without a footer (rerun rrd migrate: ")
+    assert path.read_bytes() == b"not an rrd file" * 100
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["campaign.rrd"]  # no temporary left
