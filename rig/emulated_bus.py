@@ -97,7 +97,8 @@ class Emulator:
         return [json.loads(line) for line in lines if line.endswith("}")]
 
     def wait_for(self, event: str, timeout_s: float = 5.0, **fields: object) -> dict:
-        """The first `event` whose fields match, waiting up to `timeout_s`."""
+        """The first `event` whose fields match, waiting up to `timeout_s`; TimeoutError with the
+        events seen so far if none comes."""
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             found = [e for e in self.events() if e["event"] == event
@@ -105,7 +106,8 @@ class Emulator:
             if found:
                 return found[0]
             time.sleep(0.005)
-        raise AssertionError(f"no {event!r} event within {timeout_s} s: {self.events()}")
+        raise TimeoutError(f"emulator: no {event!r} event with {fields} within {timeout_s:g} s; "
+                           f"events: {self.events()}")
 
     def stop(self) -> list[dict]:
         """SIGTERM (SIGKILL after `STOP_TIMEOUT_S`); the events; the temporary folder removed
