@@ -104,8 +104,8 @@ def coherence_figure(result: StudyResult) -> Figure:
 
 
 def error_figure(result: StudyResult, predicted: list[Detection] | None = None) -> Figure:
-    """Eq. (28) error against level (N) and friction ratio beta, threshold z, decisions marked
-    (filled: detected, hollow: not); false-alarm splits of the reference in grey; `predicted`
+    """Eq. (28) error against level (N) and friction ratio beta (log axis), threshold z, decisions
+    marked (filled: detected, hollow: not); false-alarm splits of the reference in grey; `predicted`
     (rig plan's tests, `analysis.planned`) as crosses on a dashed line of the scenario's colour."""
     fig = Figure(figsize=(10, 3.6), layout="constrained")
     by_level, by_beta = fig.subplots(1, 2)
@@ -141,7 +141,10 @@ def error_figure(result: StudyResult, predicted: list[Detection] | None = None) 
             ax.set_yscale("log")
         ax.grid(alpha=0.3)
     by_level.legend(fontsize=7)
-    if all(d.beta is None for d in tests):
+    betas = [d.beta for d in tests if d.beta is not None]
+    if betas and min(betas) > 0:
+        by_beta.set_xscale("log")  # beta = F / Q0 spans a decade (1.15-15 in the paper)
+    if not betas:
         by_beta.text(0.5, 0.5, "friction force unknown:\npass --friction-force", ha="center",
                      transform=by_beta.transAxes)
     return fig

@@ -148,5 +148,6 @@ def test_the_error_figure_draws_the_predicted_eps(result: StudyResult, tmp_path:
     assert lines["bolt (predicted)"].get_color() == lines["bolt"].get_color()
     beta = {line.get_label(): line for line in by_beta.get_lines()}["bolt (predicted)"]
     assert list(beta.get_xdata()) == [4.0, 0.4]
+    assert by_beta.get_xscale() == "log" and by_level.get_xscale() == "linear"
     assert "bolt (predicted)" not in [line.get_label() for line in
                                       error_figure(result).axes[0].get_lines()]
