@@ -40,7 +40,25 @@ from rig.recorder import Recorder
 from rig.run_progress import QUEUE_SIZE, ProgressSink, Relay, RunProgress, post_to
 from rig.sinks import Sink
 
-__all__ = ["RunSummary", "Selection", "run_campaign"]
+__all__ = ["PacingError", "RunSummary", "Selection", "paced", "run_campaign"]
+
+
+class PacingError(ValueError):
+    """`--virtual` asked of a rig that runs in real time only."""
+
+
+def paced(campaign: Campaign, realtime: bool | None) -> bool:
+    """Whether the loop is paced in real time: `realtime` as asked, and by default (None) real
+    time with the EtherCAT backend, virtual time with the simulated plant.
+
+    The EtherCAT backend is always paced: a structure on the bus, real or emulated, moves in real
+    time, and an unpaced loop would send frames back to back (the drive's samples no longer 1 ms
+    apart, the process-data watchdog and the receive timeout meaningless)."""
+    backend = campaign.spec.rig.backend
+    if backend != "sim" and realtime is False:
+        raise PacingError(f"--virtual: the {backend} backend runs in real time only (its "
+                          f"structure, real or emulated, moves in real time); drop --virtual")
+    return backend != "sim" if realtime is None else realtime
 
 
 @dataclass(frozen=True)
@@ -207,7 +225,7 @@ def _run_group(campaign_path: str, root: str, identity: str, runs: list[PlannedR
 
 
 def run_campaign(campaign: Campaign, *, out: Path | None, selection: Selection, resume: bool,
-                 realtime: bool, confirm: Callable[[str], bool],
+                 realtime: bool | None, confirm: Callable[[str], bool],
                  report: Callable[[str, object], None], workers: int | None = None,
                  sinks: SinkFactory | None = None) -> list[RunSummary]:
     """Run the selected part of `campaign` into its folder; returns one summary per finished run.
@@ -216,12 +234,13 @@ def run_campaign(campaign: Campaign, *, out: Path | None, selection: Selection, 
     `report(kind, payload)` receives progress: ("plan", list of runs to do), ("start", run_id),
     ("end", RunSummary) on this thread, and ("progress", `RunProgress`) a few times a second per
     running run on another one (so it must be thread-safe). `sinks` adds lossy sinks to every
-    run (the live view).
+    run (the live view). `realtime`: see `paced` (None: the backend's default).
     """
     from rig.emulated_bus import emulated_link
 
+    pace = paced(campaign, realtime)  # before anything starts
     with emulated_link(campaign):  # rig.emulator: checked, the veth pair up, removed at the end
-        return _run_campaign(campaign, out, selection, resume, realtime, confirm, report,
+        return _run_campaign(campaign, out, selection, resume, pace, confirm, report,
                              workers, sinks)
 
 

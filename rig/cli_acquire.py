@@ -151,9 +151,11 @@ def acquire(
             "--repetitions", help="Repetitions per level (default: the campaign's).")] = None,
         resume: Annotated[bool, typer.Option(
             "--resume", help="Continue the campaign in its folder: skip complete runs.")] = False,
-        realtime: Annotated[bool, typer.Option(
-            "--realtime/--virtual", help="Pace the loop in real time (always with hardware) or "
-                                         "run the simulated rig as fast as it goes.")] = False,
+        realtime: Annotated[bool | None, typer.Option(
+            "--realtime/--virtual", help="Pace the loop in real time, or run the simulated rig "
+                                         "as fast as it goes (default: virtual for the "
+                                         "simulated rig; EtherCAT is always real time).",
+            show_default=False)] = None,
         yes: Annotated[bool, typer.Option(
             "--yes", help="Do not ask the operator to confirm each scenario's set-up.")] = False,
         workers: Annotated[int | None, typer.Option(

@@ -11,9 +11,11 @@ from pathlib import Path
 import pytest
 
 from analysis.dataset import read_run
-from rig.campaign import Selection, run_campaign
+from rig.campaign import PacingError, Selection, paced, run_campaign
 from rig.config import load_campaign
 from rig.manifest import FolderError
+
+ROOT = Path(__file__).parents[2]
 
 
 @pytest.fixture
@@ -106,3 +108,24 @@ def test_a_bad_campaign_file_exits_2_naming_the_key(tmp_path: Path, short) -> No
     assert proc.returncode == 2
     assert "short.yaml:8: repetitions: " in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("config, asked, expected", [
+    ("demo.yaml", None, False), ("demo.yaml", True, True), ("demo.yaml", False, False),
+    ("demo-ethercat.yaml", None, True), ("demo-ethercat.yaml", True, True),
+])
+def test_the_loop_is_paced_by_default_with_ethercat_only(config: str, asked: bool | None,
+                                                         expected: bool) -> None:
+    assert paced(load_campaign(ROOT / "configs" / config), asked) is expected
+
+
+def test_virtual_time_over_ethercat_is_refused_before_anything_starts(tmp_path: Path) -> None:
+    campaign = load_campaign(ROOT / "configs/demo-ethercat.yaml")
+    with pytest.raises(PacingError, match=r"--virtual: the ethercat backend runs in real time "):
+        paced(campaign, False)
+    proc = subprocess.run([sys.executable, "-m", "rig", "acquire",
+                           str(ROOT / "configs/demo-ethercat.yaml"), "--virtual", "--yes",
+                           "--no-view", "--out", str(tmp_path / "out")],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "error: --virtual: the ethercat backend" in proc.stderr
+    assert "Traceback" not in proc.stderr and not (tmp_path / "out").exists()

@@ -229,8 +229,9 @@ def test_rig_acquire_starts_the_emulator_per_run_with_its_seed_and_removes_what_
     assert link_kind(master) is None and link_kind(emulator) is None
     bus = _campaign(tmp_path, _emulated_rig(master, emulator), duration_s=DURATION_S,
                     scenarios=TWO_SCENARIOS)
+    # no --realtime: an EtherCAT campaign is paced by default
     res = subprocess.run([sys.executable, "-m", "rig", "acquire", str(bus.path), "--yes",
-                          "--realtime", "--no-view", "--out", str(tmp_path / "bus")],
+                          "--no-view", "--out", str(tmp_path / "bus")],
                          cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr
     assert "2 run(s), 2 complete, 0 aborted" in res.stdout
@@ -245,6 +246,7 @@ def test_rig_acquire_starts_the_emulator_per_run_with_its_seed_and_removes_what_
         twin = read_run(tmp_path / f"sim/runs/{scenario}/L1-7N/rep01.h5")
         seed = run_seed(SEED, PlannedRun(scenario, 1, 7.0, 1))
         assert over_bus.end_status == "complete" and over_bus.start["backend_kind"] == "ethercat"
+        assert over_bus.start["mode"] == "realtime" and twin.start["mode"] == "virtual"
         assert over_bus.metadata["seed"] == twin.metadata["seed"] == seed
         with h5py.File(tmp_path / f"bus/runs/{scenario}/L1-7N/rep01.h5") as f:
             emulator_args = f["start/backend_details"].attrs["emulator"]
