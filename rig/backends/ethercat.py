@@ -96,14 +96,28 @@ def _open_master(interface: str) -> object:
     return master
 
 
+def _read_bus(master: object) -> list[FoundSlave]:
+    """`config_init` (the slaves to PRE_OP), read again when a frame of it was lost, up to
+    `_IDENTITY_ATTEMPTS` times: SOEM counts the slaves with one broadcast read that it resends
+    for 20 ms (no reply -> no slave), and reads each slave's name from its EEPROM with a short
+    timeout (timed out -> an empty name). A bus still empty after the last attempt gives []."""
+    found: list[FoundSlave] = []
+    for _ in range(_IDENTITY_ATTEMPTS):
+        n = master.config_init()
+        found = _found(master) if n > 0 else []
+        if found and all(f.name for f in found):
+            break
+    return found
+
+
 def scan(interface: str) -> list[FoundSlave]:
     """The slaves on `interface` (`config_init` only: PRE_OP, nothing mapped), then INIT."""
     master = _open_master(interface)
     try:
-        n = master.config_init()
-        if n > 0:
+        found = _read_bus(master)
+        if found:
             master.read_state()
-        found = _found(master) if n > 0 else []
+            found = _found(master)  # with the states just read
         master.state = _INIT
         master.write_state()
         return found
@@ -142,13 +156,7 @@ class EthercatBackend:
         import pysoem
 
         cfg = self.config
-        for _ in range(_IDENTITY_ATTEMPTS):
-            # SOEM reads each slave's name from its EEPROM with a short timeout; on a loaded
-            # link a read can time out and leave the name empty: read the bus again then
-            n = master.config_init()
-            found = _found(master) if n > 0 else []
-            if all(f.name for f in found):
-                break
+        found = _read_bus(master)
         problems = compare_slaves(cfg.slaves, found)
         if problems:
             raise BusMismatch(self.interface, problems)

@@ -6,10 +6,12 @@ Frame k is the k-th frame with a logical datagram (0-based) since the emulator s
 - `pull`: from frame `at` on, slave `slave` (1-based) and all after it are unreachable (a cable
   pull: nothing passes beyond slave - 1, which returns the frame);
 - `safeop`: at frame `at`, slave `slave` falls to SAFE_OP with the error flag and AL status `code`;
-- `late`: the replies of `count` frames from `at` are sent `delay_us` late.
+- `late`: the replies of `count` frames from `at` are sent `delay_us` late;
+- `mute`: no reply to any frame for `ms` milliseconds from the first frame received (a link still
+  coming up: the master's bus scan loses its frames, whatever SOEM resends meanwhile).
 On the command line a fault is `KIND:key=value,...`, e.g. `lose:probability=0.001`,
 `lose:at=500,count=20`, `pull:slave=3,at=1000`, `safeop:slave=4,at=1000,code=0x1A`,
-`late:delay_us=1500,at=800,count=3`.
+`late:delay_us=1500,at=800,count=3`, `mute:ms=40`.
 """
 
 from __future__ import annotations
@@ -23,8 +25,8 @@ from sim.configfile import StrictModel
 from sim.ethercat.esc import SAFE_OP
 from sim.ethercat.segment import Segment
 
-__all__ = ["Fault", "FaultError", "FaultInjector", "LateReplies", "LoseFrames", "PullCable",
-           "SlaveError", "parse_fault"]
+__all__ = ["Fault", "FaultError", "FaultInjector", "LateReplies", "LoseFrames", "MuteStart",
+           "PullCable", "SlaveError", "parse_fault"]
 
 Frame = Annotated[int, Field(ge=0)]
 
@@ -68,11 +70,19 @@ class LateReplies(StrictModel):
     count: Annotated[int, Field(ge=1)] = 1
 
 
-Fault = Annotated[LoseFrames | PullCable | SlaveError | LateReplies, Field(discriminator="kind")]
+class MuteStart(StrictModel):
+    """No reply to any frame for `ms` milliseconds from the first frame received."""
+
+    kind: Literal["mute"] = "mute"
+    ms: Annotated[float, Field(gt=0, le=60_000)]
+
+
+AnyFault = LoseFrames | PullCable | SlaveError | LateReplies | MuteStart
+Fault = Annotated[AnyFault, Field(discriminator="kind")]
 _FAULT = TypeAdapter(Fault)
 
 
-def parse_fault(text: str) -> LoseFrames | PullCable | SlaveError | LateReplies:
+def parse_fault(text: str) -> AnyFault:
     """`KIND:key=value,...` -> a fault; `FaultError` names the bad part."""
     kind, _, rest = text.partition(":")
     data: dict[str, object] = {"kind": kind.strip()}
@@ -99,8 +109,7 @@ def parse_fault(text: str) -> LoseFrames | PullCable | SlaveError | LateReplies:
 class FaultInjector:
     """Applies `faults` to `segment`, frame by frame; lost frames drawn from `seed`."""
 
-    def __init__(self, faults: list[LoseFrames | PullCable | SlaveError | LateReplies],
-                 segment: Segment, seed: int = 0) -> None:
+    def __init__(self, faults: list[AnyFault], segment: Segment, seed: int = 0) -> None:
         n = len(segment.slaves)
         for f in faults:
             if isinstance(f, PullCable | SlaveError) and f.slave > n:
@@ -113,6 +122,8 @@ class FaultInjector:
                         f.probability > 0]
         self.applied: list[str] = []
         self._next = 0  # the first frame index whose starting faults are not applied yet
+        self._mute_s = sum(f.ms for f in faults if isinstance(f, MuteStart)) * 1e-3
+        self._first_frame_s: float | None = None
 
     def before(self, frame_index: int) -> None:
         """Apply the faults that start at process-data frames up to `frame_index` (each once)."""
@@ -127,6 +138,14 @@ class FaultInjector:
                 self.segment.slaves[f.slave - 1].fall(SAFE_OP, f.code)
                 self.applied.append(f"slave {f.slave} to SAFE_OP + error 0x{f.code:04X} at "
                                     f"frame {frame_index}")
+
+    def mute(self, now_s: float) -> bool:
+        """True if a frame received at `now_s` (monotonic, s) gets no reply (any kind)."""
+        if not self._mute_s:
+            return False
+        if self._first_frame_s is None:
+            self._first_frame_s = now_s
+        return now_s - self._first_frame_s < self._mute_s
 
     def lose(self, frame_index: int) -> bool:
         """True if the reply of process-data frame `frame_index` is lost."""

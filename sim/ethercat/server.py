@@ -156,7 +156,7 @@ def _serve_ready(sock: socket.socket, buf: bytearray, view: memoryview, segment:
             stats.bad_frames += 1
             continue
         buf[6] |= 0x02  # locally administered source address on return
-        lost = process_data and faults.lose(k)
+        lost = faults.mute(t0) or (process_data and faults.lose(k))
         if lost:
             stats.lost += 1
         else:

@@ -104,6 +104,25 @@ def test_a_bus_that_does_not_match_is_refused_naming_the_slave_and_nothing_is_dr
     assert events[-1]["event"] == "stopped" and events[-1]["drive_v"] == 0.0
 
 
+# SOEM's scan counts the slaves with one broadcast read that it resends for 20 ms (after about
+# 5 ms of resets): no reply for 40 ms spoils the first scan only, for 1 s every one of the three
+@pytest.mark.parametrize("mute_ms, match", [
+    (40, None),
+    (1000, r"(?s)slave count: expected 4, found 0.*slave 1: expected EK1100 .*found nothing"),
+])
+def test_a_bus_scan_that_loses_its_frames_is_read_again(link, emulate, mute_ms, match):
+    emulate(REFERENCE, "--fault", f"mute:ms={mute_ms}")
+    backend = _backend(link)
+    if match is None:
+        info = backend.open()
+        assert "EK1100, EL3356, EL5101, EL4132" in info.description
+        assert _run(backend, [1.0] * 50)[-1][3]
+    else:
+        with pytest.raises(BusMismatch, match=match):
+            backend.open()
+    backend.close()
+
+
 def test_compare_slaves_lists_every_difference():
     expected = load_bus(REFERENCE).slaves
     found = [FoundSlave(i + 1, s.name, s.vendor_id, s.product_code, 0x10) for i, s in

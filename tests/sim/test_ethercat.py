@@ -357,6 +357,7 @@ def test_fault_specs_parse():
     assert parse_fault("pull:slave=3,at=0x10") == PullCable(slave=3, at=16)
     assert parse_fault("safeop:slave=4,at=9,code=0x1A").code == 0x1A
     assert parse_fault("late:delay_us=1500,at=2").delay_us == 1500.0
+    assert parse_fault("mute:ms=40").ms == 40.0
 
 
 @pytest.mark.parametrize("text, match", [
@@ -366,6 +367,8 @@ def test_fault_specs_parse():
     ("pull:at=3", "slave"),
     ("late:delay_us=abc", "delay_us: expected a number"),
     ("safeop:slave=1,colour=3", "colour"),
+    ("mute:ms=0", "ms: Input should be greater than 0"),
+    ("mute", "ms: Field required"),
 ])
 def test_bad_fault_specs_are_refused(text, match):
     with pytest.raises(FaultError, match=match):
@@ -387,6 +390,12 @@ def test_injector_applies_each_fault_once_at_its_frame():
     assert [inj.lose(k) for k in range(3, 7)] == [False, True, True, False]
     with pytest.raises(FaultError, match=r"slave: expected a position in 1\.\.4, got 9"):
         FaultInjector([parse_fault("pull:slave=9")], seg)
+
+
+def test_mute_drops_every_reply_for_its_time_from_the_first_frame():
+    inj = FaultInjector([parse_fault("mute:ms=40")], _segment("EK1100"))
+    assert [inj.mute(t) for t in (100.0, 100.0399, 100.0401, 100.5)] == [True, True, False, False]
+    assert not FaultInjector([], _segment("EK1100")).mute(0.0)
 
 
 def test_random_losses_follow_the_probability():
