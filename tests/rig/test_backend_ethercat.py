@@ -15,6 +15,7 @@ import statistics
 import struct
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -24,6 +25,7 @@ from rig.backends.base import BackendError
 from rig.backends.ethercat import BusMismatch, EthercatBackend
 from rig.backends.soem_socket import new_ethercat_sockets, set_nonblocking
 from rig.bus_config import FoundSlave, compare_slaves, load_bus
+from rig.timing import LOOP_PRIORITY, realtime_thread
 
 ROOT = Path(__file__).resolve().parents[2]
 REFERENCE = ROOT / "configs/rig/reference.yaml"
@@ -221,15 +223,30 @@ def test_more_consecutive_bad_cycles_than_allowed_end_the_run(link, emulate):
 
 
 def _paced(backend: EthercatBackend, n: int, period_s: float = 1e-3) -> list[float]:
-    """`n` exchanges at 1 V, one per `period_s` as the loop paces them; wall time of each, s."""
-    times = []
-    t_next = time.perf_counter()
-    for _ in range(n):
-        t0 = time.perf_counter()
-        backend.exchange(1.0)
-        times.append(time.perf_counter() - t0)
-        t_next += period_s
-        time.sleep(max(0.0, t_next - time.perf_counter()))
+    """`n` exchanges at 1 V, one per `period_s` as the loop paces them, on a thread at the loop's
+    SCHED_FIFO priority as in `rig.loop` (a normal-priority master descheduled past its receive
+    timeout loses frames on a loaded box: seen in 1 of 6 stress runs); wall time of each, s."""
+    times: list[float] = []
+    failed: list[BaseException] = []
+
+    def cycles() -> None:
+        realtime_thread(LOOP_PRIORITY)
+        t_next = time.perf_counter()
+        try:
+            for _ in range(n):
+                t0 = time.perf_counter()
+                backend.exchange(1.0)
+                times.append(time.perf_counter() - t0)
+                t_next += period_s
+                time.sleep(max(0.0, t_next - time.perf_counter()))
+        except BaseException as exc:  # re-raised on the test's thread
+            failed.append(exc)
+
+    thread = threading.Thread(target=cycles)
+    thread.start()
+    thread.join()
+    if failed:
+        raise failed[0]
     return times
 
 
