@@ -253,17 +253,21 @@ def _paced(backend: EthercatBackend, n: int, period_s: float = 1e-3) -> list[flo
 @pytest.mark.parametrize("delay_us, lost", [(200, False), (3000, True)])
 def test_a_late_reply_is_taken_within_the_receive_timeout_and_lost_after_it(link, emulate,
                                                                            delay_us, lost):
-    emu = emulate(REFERENCE, "--fault", f"late:delay_us={delay_us},at=100,count=1")
+    # five late replies, 50 frames apart
+    late = [a for at in range(60, 300, 50)
+            for a in ("--fault", f"late:delay_us={delay_us},at={at}")]
+    emu = emulate(REFERENCE, *late)
     backend = _backend(link)
     backend.open()
-    _paced(backend, 300)
+    _paced(backend, 330)
     backend.close()
     st = backend.stats
     if lost:  # the frames sent while the emulator sleeps 3 ms come back late too: a few lost
-        assert 1 <= st.lost_frames <= 6, st
-    else:     # 200 us + the round trip is within receive_timeout_us (700 us)
-        assert st.lost_frames == 0, st
-    assert emu.stop()[-1]["late"] == 1
+        assert 5 <= st.lost_frames <= 30, st
+    else:     # 200 us + the round trip is within receive_timeout_us (700 us); one reply late by
+        # another 400 us on a loaded box (seen in 1 of 6 stress runs) is tolerated, not five
+        assert st.lost_frames <= 1, st
+    assert emu.stop()[-1]["late"] == 5
 
 
 def _kernel_wait_s() -> float:
