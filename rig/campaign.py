@@ -39,6 +39,7 @@ from rig.manifest import CampaignFolder, PlannedRun, campaign_identity, plan_run
 from rig.recorder import Recorder
 from rig.run_progress import QUEUE_SIZE, ProgressSink, Relay, RunProgress, post_to
 from rig.sinks import Sink
+from rig.timing import loop_cpu
 
 __all__ = ["PacingError", "RunSummary", "Selection", "paced", "run_campaign"]
 
@@ -239,6 +240,8 @@ def run_campaign(campaign: Campaign, *, out: Path | None, selection: Selection, 
     from rig.emulated_bus import emulated_link
 
     pace = paced(campaign, realtime)  # before anything starts
+    if pace:
+        loop_cpu()  # RIG_LOOP_CPU checked here, not at the first run
     with emulated_link(campaign):  # rig.emulator: checked, the veth pair up, removed at the end
         return _run_campaign(campaign, out, selection, resume, pace, confirm, report,
                              workers, sinks)

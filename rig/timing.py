@@ -9,9 +9,10 @@ a Python loop hold 1 kHz.
 - `VirtualPacer`: virtual time (as fast as it goes): no waiting, lateness 0.
 - `LatenessHistogram`: 1 us bins, p50/p99/max and the fraction within the tolerance (200 us).
 - `frozen_gc()`: garbage collection frozen and disabled for the run (no collector pause in a cycle).
-- `realtime_thread()`: for the loop thread: SCHED_FIFO, pinned to one CPU, 1 ns timer slack, each
-  only when the OS permits; `ThreadSetup` says what was granted. The sink threads get SCHED_FIFO at
-  a lower priority, off the loop's CPU (`other_cpus`).
+- `realtime_thread()`: for the loop thread: SCHED_FIFO, pinned to one CPU (`loop_cpu`: the
+  highest, or `RIG_LOOP_CPU`), 1 ns timer slack, each only when the OS permits; `ThreadSetup`
+  says what was granted. The sink threads get SCHED_FIFO at a lower priority, off the loop's CPU
+  (`other_cpus`).
 
 Why the window: CPython runs one thread at a time (the GIL) and h5py holds it through each HDF5
 call (50-500 us measured here). A sink thread that starts such a call just before the loop wakes
@@ -30,9 +31,9 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-__all__ = ["LOOP_PRIORITY", "SINK_PRIORITY", "LatenessHistogram", "LatenessSummary", "Pacer",
-           "ThreadSetup", "TimingError", "VirtualPacer", "frozen_gc", "loop_cpu", "other_cpus",
-           "realtime_thread"]
+__all__ = ["LOOP_CPU_ENV", "LOOP_PRIORITY", "SINK_PRIORITY", "LatenessHistogram", "LatenessSummary",
+           "Pacer", "ThreadSetup", "TimingError", "VirtualPacer", "frozen_gc", "loop_cpu",
+           "other_cpus", "realtime_thread"]
 
 SPIN_S = 200e-6           # spin on the clock for the last 200 us before a deadline
 TOLERANCE_S = 200e-6      # a cycle "on time" starts within this of its deadline
@@ -200,9 +201,26 @@ class ThreadSetup:
     notes: str = ""
 
 
+LOOP_CPU_ENV = "RIG_LOOP_CPU"
+
+
 def loop_cpu() -> int | None:
-    """The CPU for the loop thread: the highest one allowed, if there are at least two."""
+    """The CPU for the loop thread: `RIG_LOOP_CPU` if set (one of the CPUs this process may use),
+    else the highest one allowed, if there are at least two. Two loops on one machine (two rigs,
+    or the tests' two workers) each need their own: two SCHED_FIFO loops on one CPU delay each
+    other, and their busy-polling receive waits can exhaust the CPU's real-time budget (95 %),
+    which stalls every real-time thread on it for the rest of the second."""
     allowed = os.sched_getaffinity(0)
+    text = os.environ.get(LOOP_CPU_ENV, "").strip()
+    if text:
+        try:
+            cpu = int(text)
+        except ValueError:
+            cpu = -1
+        if cpu not in allowed:
+            raise TimingError(f"{LOOP_CPU_ENV}: expected one of the CPUs this process may use "
+                              f"{sorted(allowed)}, got {text!r}")
+        return cpu
     return max(allowed) if len(allowed) >= 2 else None
 
 

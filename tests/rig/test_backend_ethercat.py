@@ -118,7 +118,7 @@ def test_a_bus_scan_that_loses_its_frames_is_read_again(link, emulate, mute_ms, 
     if match is None:
         info = backend.open()
         assert "EK1100, EL3356, EL5101, EL4132" in info.description
-        assert _run(backend, [1.0] * 50)[-1][3]
+        assert sum(row[3] for row in _run(backend, [1.0] * 50)) >= 40  # it exchanges
     else:
         with pytest.raises(BusMismatch, match=match):
             backend.open()

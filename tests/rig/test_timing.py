@@ -4,12 +4,21 @@ from __future__ import annotations
 
 import gc
 import math
+import os
 import time
 
 import numpy as np
 import pytest
 
-from rig.timing import LatenessHistogram, Pacer, TimingError, VirtualPacer, frozen_gc
+from rig.timing import (
+    LOOP_CPU_ENV,
+    LatenessHistogram,
+    Pacer,
+    TimingError,
+    VirtualPacer,
+    frozen_gc,
+    loop_cpu,
+)
 
 
 @pytest.mark.parametrize(("period_s", "spin_s", "match"), [
@@ -85,3 +94,19 @@ def test_frozen_gc_disables_collection_and_restores_it() -> None:
         assert not gc.isenabled()  # it was off before: it stays off
     finally:
         gc.enable()
+
+
+def test_the_loop_cpu_is_the_highest_allowed_or_the_one_named(monkeypatch) -> None:
+    allowed = sorted(os.sched_getaffinity(0))
+    monkeypatch.delenv(LOOP_CPU_ENV, raising=False)
+    assert loop_cpu() == (allowed[-1] if len(allowed) >= 2 else None)
+    monkeypatch.setenv(LOOP_CPU_ENV, str(allowed[0]))
+    assert loop_cpu() == allowed[0]
+
+
+@pytest.mark.parametrize("value", ["9999", "one", "-1"])
+def test_a_loop_cpu_not_allowed_is_refused_naming_the_variable(monkeypatch, value: str) -> None:
+    monkeypatch.setenv(LOOP_CPU_ENV, value)
+    with pytest.raises(TimingError, match=rf"RIG_LOOP_CPU: expected one of the CPUs this process "
+                                          rf"may use \[.*\], got '{value}'"):
+        loop_cpu()
