@@ -27,6 +27,11 @@ from rig.backends.soem_socket import new_ethercat_sockets, set_nonblocking
 from rig.bus_config import FoundSlave, compare_slaves, load_bus
 from rig.timing import LOOP_PRIORITY, realtime_thread
 
+# one worker runs every bus test, one after another (`--dist loadgroup`): two busy-polling
+# masters and their SCHED_FIFO 90 emulators at once on 2 cores stalled a run past the slaves'
+# 100 ms watchdog in a stress run
+pytestmark = pytest.mark.xdist_group("bus")
+
 ROOT = Path(__file__).resolve().parents[2]
 REFERENCE = ROOT / "configs/rig/reference.yaml"
 ALT = ROOT / "configs/rig/alt.yaml"

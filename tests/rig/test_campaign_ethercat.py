@@ -35,6 +35,11 @@ from rig.manifest import PlannedRun
 from sim.configfile import ConfigError
 from sim.ethercat.link import link_kind, veth_down
 
+# one worker runs every bus test, one after another (`--dist loadgroup`): two busy-polling
+# masters and their SCHED_FIFO 90 emulators at once on 2 cores stalled a run past the slaves'
+# 100 ms watchdog in a stress run
+pytestmark = pytest.mark.xdist_group("bus")
+
 ROOT = Path(__file__).resolve().parents[2]
 REFERENCE = ROOT / "configs/rig/reference.yaml"
 PLANT = ROOT / "configs/plant/pantograph.yaml"
