@@ -189,8 +189,9 @@ def add_rrd_footer(path: Path) -> str:
                               timeout=STOP_TIMEOUT_S + path.stat().st_size / 20e6,
                               env=dict(os.environ, RERUN_ANALYTICS="false"))
         if done.returncode != 0 or not backup.exists():
-            tail = (done.stderr.strip() or done.stdout.strip()).splitlines()[-1:]
-            return f"{path}: left without a footer (rerun rrd migrate: {tail or done.returncode})"
+            said = (done.stderr.strip() or done.stdout.strip()).splitlines()
+            why = said[-1] if said else f"exit code {done.returncode}"
+            return f"{path}: left without a footer (rerun rrd migrate: {why})"
         if not _has_recording(work):
             return f"{path}: left without a footer (the rewrite holds no recording)"
         os.replace(work, path)
