@@ -8,7 +8,9 @@ INIT, nothing driven), each slave's CoE `startup` writes in its PRE-OP -> SAFE-O
 `config_func`, which `config_map` calls before it reads the slave's PDO mapping from CoE), each
 object read back (a refused write or a read-back that differs refuses the bus naming the slave, the
 object and the SDO abort code's text: nothing driven), `config_map`, the `record` objects read into
-the run's start record (`details["coe"]`), check the signals fit the images, SAFE_OP, process-data
+the run's start record (`details["coe"]`), check the signals fit the images, the DAC's safe state
+read from the terminal (`rig.backends.coe.dac_safe_state`: refused unless it is 0 V of drive with
+the watchdog on), the bus file's fixed `outputs` placed by object, SAFE_OP, process-data
 watchdog set on every slave with outputs, outputs at their safe state, one priming exchange. OP is
 requested on the first `exchange` (the loop's priming exchange), so the watchdog starts only once
 the loop cycles.
@@ -34,20 +36,12 @@ from __future__ import annotations
 import socket
 import struct
 import time
-from collections.abc import Callable
 
+from rig.backends import coe
 from rig.backends.base import BackendError, BackendInfo, BusStats, Sample
 from rig.backends.bus_check import FoundSlave, compare_slaves
 from rig.backends.soem_socket import new_ethercat_sockets, set_nonblocking
-from sim.schema.bus import (
-    BusConfig,
-    CoeWrite,
-    Offsets,
-    SignalSpec,
-    SlaveSpec,
-    parse_object,
-    pdo_offsets,
-)
+from sim.schema.bus import BusConfig, Offsets, SignalSpec, fixed_outputs
 from sim.schema.ethercat import INIT, OP, state_text
 
 __all__ = ["BusMismatch", "BusStats", "EthercatBackend", "scan"]
@@ -58,7 +52,6 @@ _OP_TRIES = 500
 _OP_POLL_US = 2000
 _SOEM_RET_US = 2000  # pysoem's default `ret` (its soem_config.c)
 _WHY_LOST = "no frame returned"
-_COE_ATTEMPTS = 3
 _PROBE_TIMEOUT_US = 2000  # a slave's AL status read beside the cycle; at least receive_timeout_us
 _RECHECK_BAD = 5  # while bad cycles go on, read the states again every this many cycles
 
@@ -84,31 +77,6 @@ class _Signal:
         self.slave = slave
         self.fmt = struct.Struct(spec.format)
         self.offset = offset
-
-
-def _read_mapping(slave: object, output: bool) -> Offsets:
-    """Where each object sits in the slave's output (0x1C12) or input (0x1C13) image, read over
-    CoE as SOEM's `ecx_readPDOmap` reads it: `_COE_ATTEMPTS` tries (a mailbox frame lost to a
-    stalled host is read again), then the last error."""
-    import pysoem
-
-    assign = 0x1C12 if output else 0x1C13
-    for attempt in range(_COE_ATTEMPTS):
-        try:
-            entries = []
-            for i in range(1, slave.sdo_read(assign, 0)[0] + 1):  # type: ignore[attr-defined]
-                pdo = struct.unpack("<H", slave.sdo_read(assign, i)[:2])[0]  # type: ignore
-                for j in range(1, slave.sdo_read(pdo, 0)[0] + 1):  # type: ignore[attr-defined]
-                    word = struct.unpack("<I", slave.sdo_read(pdo, j)[:4])[0]  # type: ignore
-                    entries.append((word >> 16, word >> 8 & 0xFF, word & 0xFF))
-            return pdo_offsets(entries)
-        except (pysoem.SdoError, pysoem.MailboxError, pysoem.WkcError,
-                pysoem.PacketError) as exc:
-            if attempt == _COE_ATTEMPTS - 1:
-                raise BackendError(f"cannot read the PDO mapping (0x{assign:04X}) of "
-                                   f"{slave.name} over CoE: {type(exc).__name__} "  # type: ignore
-                                   f"{exc}") from None
-    raise AssertionError("unreachable")
 
 
 def _set_watchdog(slave: object, ms: float, timeout_us: int) -> None:
@@ -228,20 +196,24 @@ class EthercatBackend:
         slaves = master.slaves
         for position, spec in enumerate(cfg.slaves):
             if spec.startup:
-                slaves[position].config_func = self._startup_hook(slaves[position], position,
-                                                                  spec)
+                slaves[position].config_func = coe.startup_hook(self.interface,
+                                                                slaves[position], position, spec)
         io_bytes = master.config_map()
-        coe = self._coe_record(slaves)
+        recorded = coe.record(self.interface, slaves, cfg.slaves)
         self._mappings: dict[tuple[int, bool], Offsets] = {}
         self._force, self._disp, self._drive = (
             self._signal(slaves, key, output=key == "drive")
             for key in ("force", "displacement", "drive"))
+        dac = cfg.slave_index(cfg.signals.drive.slave)
+        safe_state = coe.dac_safe_state(self.interface, slaves[dac], dac, cfg.slaves[dac],
+                                        cfg.signals.drive)
+        self._fixed = self._fixed_outputs(slaves)
         if master.state_check(pysoem.SAFEOP_STATE, _STATE_TIMEOUT_US) != pysoem.SAFEOP_STATE:
             self._raise_states("did not reach SAFE_OP")
         for s in slaves:
             if len(s.output):
                 _set_watchdog(s, cfg.watchdog_ms, max(_SOEM_RET_US, cfg.receive_timeout_us))
-        self._out = bytearray(len(self._drive.slave.output))
+        self._out = bytearray(self._fixed.get(dac, bytes(len(self._drive.slave.output))))
         self._status = self._status_bits(slaves)
         self._why_wkc = f"working counter below the expected {master.expected_wkc}"
         self._safe_count = cfg.signals.drive.count(0.0)
@@ -267,79 +239,16 @@ class EthercatBackend:
             details={"interface": self.interface, "slaves": identity,
                      "expected_wkc": str(self._expected_wkc), "io_map_bytes": str(io_bytes),
                      "watchdog_ms": f"{cfg.watchdog_ms:g}",
-                     "receive_timeout_us": str(cfg.receive_timeout_us), "coe": coe},
+                     "receive_timeout_us": str(cfg.receive_timeout_us), "coe": recorded,
+                     "dac_safe_state": safe_state},
             drive_limit_v=cfg.drive_limit_v())
-
-    def _startup_hook(self, slave: object, position: int, spec: SlaveSpec
-                      ) -> Callable[[int], None]:
-        """The slave's `config_func`: its CoE start-up writes, then each object read back."""
-        def hook(_: int) -> None:
-            import pysoem
-
-            final: dict[str, CoeWrite] = {}
-            for write in spec.startup:
-                index, sub = parse_object(write.object)
-                try:
-                    slave.sdo_write(index, sub, write.data())  # type: ignore[attr-defined]
-                except (pysoem.SdoError, pysoem.MailboxError, pysoem.WkcError) as exc:
-                    raise BackendError(self._coe_failure(position, spec, "write", write,
-                                                         exc)) from None
-                final[write.object] = write
-            for write in final.values():
-                index, sub = parse_object(write.object)
-                try:
-                    got = slave.sdo_read(index, sub, len(write.data()))  # type: ignore
-                except (pysoem.SdoError, pysoem.MailboxError, pysoem.WkcError) as exc:
-                    raise BackendError(self._coe_failure(position, spec, "read back", write,
-                                                         exc)) from None
-                if bytes(got[:len(write.data())]) != write.data():
-                    raise BackendError(
-                        f"EtherCAT on {self.interface}: slave {position + 1} ({spec.name}): "
-                        f"CoE {write.object} reads back {write.decode(bytes(got))!r}, "
-                        f"expected {write.value:g}")
-        return hook
-
-    def _coe_failure(self, position: int, spec: SlaveSpec, what: str, write: CoeWrite,
-                     exc: Exception) -> str:
-        code = getattr(exc, "abort_code", None)
-        why = (f"SDO abort 0x{code:08X} ({getattr(exc, 'desc', '')})" if code is not None
-               else f"{type(exc).__name__}: {exc}")
-        return (f"EtherCAT on {self.interface}: slave {position + 1} ({spec.name}): CoE {what} "
-                f"{write.object} = {write.value:g} ({write.type}) refused: {why}")
-
-    def _coe_record(self, slaves: list) -> str:
-        """The `record` objects of every slave, read now: `slave 2 (EL3356): 0x8000:24=5; ..`."""
-        import pysoem
-
-        parts = []
-        for position, spec in enumerate(self.config.slaves):
-            if not spec.record:
-                continue
-            values = []
-            for read in spec.record:
-                index, sub = parse_object(read.object)
-                for attempt in range(_COE_ATTEMPTS):  # a mailbox frame lost: read again
-                    try:
-                        data = bytes(slaves[position].sdo_read(index, sub))
-                        break
-                    except (pysoem.SdoError, pysoem.MailboxError, pysoem.WkcError,
-                            pysoem.PacketError) as exc:
-                        if isinstance(exc, pysoem.SdoError) or attempt == _COE_ATTEMPTS - 1:
-                            raise BackendError(self._coe_failure(position, spec, "read",
-                                                                 CoeWrite(object=read.object,
-                                                                          type=read.type,
-                                                                          value=0),
-                                                                 exc)) from None
-                values.append(f"{read.object}={read.decode(data):.6g}")
-            parts.append(f"slave {position + 1} ({spec.name}): " + " ".join(values))
-        return "; ".join(parts)
 
     def _mapping(self, slaves: list, index: int, output: bool) -> Offsets:
         """The mapping of slave `index` (0-based), read once (`_read_mapping`)."""
         key = (index, output)
         if key not in self._mappings:
             try:
-                self._mappings[key] = _read_mapping(slaves[index], output)
+                self._mappings[key] = coe.read_mapping(slaves[index], output)
             except BackendError as exc:
                 raise BackendError(f"EtherCAT on {self.interface}: slave {index + 1}: "
                                    f"{exc}") from None
@@ -385,9 +294,24 @@ class EthercatBackend:
                      f"slave {index + 1} ({cfg.slaves[index].name}) status: {bit.name}"))
         return [(slaves[i], bits) for i, bits in out.items()]
 
+    def _fixed_outputs(self, slaves: list) -> dict[int, bytes]:
+        """Each slave's output image with the bus file's fixed `outputs` in place (slaves with
+        none are not listed: all zero)."""
+        out = {}
+        for index, spec in enumerate(self.config.slaves):
+            if spec.outputs:
+                try:
+                    out[index] = fixed_outputs(spec.outputs, self._mapping(slaves, index, True),
+                                               len(slaves[index].output),
+                                               f"slaves[{index}].outputs")
+                except ValueError as exc:
+                    raise BackendError(f"EtherCAT on {self.interface}: {exc}") from None
+        return out
+
     def _write_safe_outputs(self, master: object) -> None:
-        for s in master.slaves:  # type: ignore[attr-defined]
-            s.output = bytes(len(s.output))
+        """Every slave's outputs zero but the fixed ones, the drive at its safe count."""
+        for index, s in enumerate(master.slaves):  # type: ignore[attr-defined]
+            s.output = self._fixed.get(index, bytes(len(s.output)))
         self._encode(self._safe_count)
 
     def _encode(self, count: int) -> None:

@@ -64,7 +64,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def _terminals(config: BusConfig, names: str | None) -> list[Terminal]:
     if names is None:
-        return [terminal_for(s.vendor_id, s.product_code) for s in config.slaves]
+        return [terminal_for(s.vendor_id, s.product_code, s.revision) for s in config.slaves]
     by_name = {t.name: t for t in CATALOGUE}
     out = []
     for name in (n.strip() for n in names.split(",")):

@@ -2,25 +2,28 @@
 
 Per process-data frame, after the reply has been sent: the drive (V) is decoded from the DAC's
 output image as it acts on the world (the written counts in OP, the safe state otherwise), the plant
-advances one cycle with it held, and the measured force (N) and displacement (m) are encoded into
-the load cell's and the encoder's input images with the rig file's calibration inverted (force
-saturated to its entry's range, the encoder counter wrapping). The next frame reads them: the
-inputs a frame returns were latched before its outputs act, as on a real bus, so the samples lag
-the in-process backend's by one cycle (force and displacement alike: the FRF is unchanged).
+advances one cycle with it held, and the measured force (N) and displacement (m) go into the
+inputs: an EL3356 measures the force as its own settings say (`sim.ethercat.load_cell`: filter,
+update, weight calculation, status), any other input and the encoder with the rig file's
+calibration inverted (saturated to the entry's range, the encoder counter wrapping). The next
+frame reads them: the inputs a frame returns were latched before its outputs act, as on a real
+bus, so the samples lag the in-process backend's by one cycle (force and displacement alike: the
+FRF is unchanged).
 """
 
 from __future__ import annotations
 
-import math
 import struct
 from typing import Protocol
 
 from sim.ethercat.esc import SlaveController
+from sim.ethercat.load_cell import LoadCell
 from sim.ethercat.sii import INPUT_SM_START
-from sim.ethercat.terminals import el3356_counts_per_n
-from sim.schema.bus import BusConfig, SignalSpec, parse_object, pdo_offsets
+from sim.ethercat.terminals import LOAD_CELL_CAPACITY_N, LOAD_CELL_RATED_MV_V, el3356_weight
+from sim.schema.bus import BusConfig, Offsets, SignalSpec, parse_object, pdo_offsets
 
-__all__ = ["BindingError", "LinearPlant", "OffsetPlant", "ProcessBinding", "SteppedPlant"]
+__all__ = ["BindingError", "LinearPlant", "OffsetPlant", "ProcessBinding", "SteppedPlant",
+           "load_cell_for"]
 
 
 class BindingError(ValueError):
@@ -122,26 +125,17 @@ def _find(config: BusConfig, key: str, slaves: list[SlaveController]
     return next((s for s in slaves if s.terminal.name == name), None)
 
 
-_INT32 = (-(1 << 31), (1 << 31) - 1)
+def load_cell_for(slave: SlaveController, cycle_s: float) -> LoadCell:
+    """The measurement chain of the EL3356 `slave` (`sim.ethercat.load_cell`), placed in its
+    images wherever the PDO assignment puts its objects."""
 
+    def offsets() -> tuple[Offsets, Offsets]:
+        return tuple(pdo_offsets([(e.index, e.subindex, e.bits) for p in pdos for e in p.entries])
+                     for pdos in (slave.inputs, slave.outputs))  # type: ignore[return-value]
 
-def _scale_by_terminal(entry: _Entry) -> None:
-    """The EL3356's value as the terminal computes it from its 0x8000 settings (recomputed when
-    they change over CoE), not from the bus file's calibration: a bus file that calls 1 count
-    1 mN must set the terminal so (its `startup`), or it reads the force wrong."""
-    od = entry.slave.od
-    factors = [0.0, 0.0]
-
-    def update(*_: int) -> None:
-        factors[:] = el3356_counts_per_n(od.value)
-
-    def count(force_n: float) -> int:
-        c = round(force_n * factors[0] + factors[1]) if math.isfinite(force_n) else 0
-        return min(max(c, _INT32[0]), _INT32[1])
-
-    update()
-    od.listeners.append(update)
-    entry.count = count
+    return LoadCell(slave.od, cycle_s, slave.terminal.load_cell_update_s or 0.0,
+                    capacity_n=LOAD_CELL_CAPACITY_N, rated_mv_v=LOAD_CELL_RATED_MV_V,
+                    weight=el3356_weight, offsets=offsets)
 
 
 class ProcessBinding:
@@ -167,8 +161,9 @@ class ProcessBinding:
                 entries[key] = _Entry(key, spec, slave, output=key == "drive")
         self._force, self._disp, self._drive = (entries["force"], entries["displacement"],
                                                 entries["drive"])
-        if self._force is not None and self._force.slave.terminal.name == "EL3356":
-            _scale_by_terminal(self._force)
+        force_slave = None if self._force is None else self._force.slave
+        self._cell = (load_cell_for(force_slave, config.cycle_s) if force_slave is not None
+                      and force_slave.terminal.load_cell_update_s is not None else None)
         self.plant = plant
         self.steps = 0
         self.drive_v = 0.0
@@ -183,8 +178,12 @@ class ProcessBinding:
     def step(self) -> None:
         """Advance the plant one cycle with the current drive; latch its measurements."""
         self.drive_v = drive = self.current_drive_v()
-        measured = self.plant.step(drive)
-        for e, value in zip((self._force, self._disp), measured, strict=True):
+        force, displacement = self.plant.step(drive)
+        cell = self._cell
+        if cell is not None:  # the EL3356 measures as its settings say, not as the bus file
+            s = self._force.slave  # type: ignore[union-attr]
+            cell.step(force, s.mem, INPUT_SM_START, s.output_image())
+        for e, value in ((None if cell else self._force, force), (self._disp, displacement)):
             if e is not None and e.address is not None:
                 e.fmt.pack_into(e.slave.mem, e.address, e.count(value))
         self.steps += 1

@@ -55,6 +55,7 @@ ABORT_TEXT = {
     0x06070010: "data type does not match, length of service parameter does not match",
     0x06090011: "subindex does not exist",
     0x06090030: "value range of parameter exceeded",
+    0x06090031: "value of parameter written too high",
     0x08000022: "data cannot be transferred or stored because of the present device state",
 }
 """The abort codes the emulated slaves give (ETG.1000.6 Table 41; SOEM's `ec_sdoerrorlist`)."""
@@ -87,13 +88,15 @@ UINT64 = DataType(0x1B, 64, "<Q")
 
 @dataclass
 class Entry:
-    """One subindex: its name, data type, access (`RO`, `RW`, `RW_PREOP`) and current value (a
-    number, or the text of a string)."""
+    """One subindex: its name, data type, access (`RO`, `RW`, `RW_PREOP`), current value (a
+    number, or the text of a string) and the highest value a write may give it (None: the
+    type's)."""
 
     name: str
     dtype: DataType
     value: int | float | str
     access: int = RO
+    highest: int | None = None
 
     @property
     def bits(self) -> int:
@@ -176,6 +179,8 @@ class ObjectDictionary:
         if not entry.access & _WRITE_BIT.get(self.state(), 0):
             raise SdoAbort(0x08000022)
         value = entry.decode(data)
+        if entry.highest is not None and value > entry.highest:  # type: ignore[operator]
+            raise SdoAbort(0x06090031)
         if self.check is not None:
             self.check(index, subindex, value)
         entry.value = value

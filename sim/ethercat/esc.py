@@ -12,7 +12,9 @@ with behaviour (ETG.1000.4 / ESC datasheets):
   acknowledge bit (0x10), which clears the error;
 - 0x0400 watchdog divider, 0x0420 process-data watchdog: in OP, when no frame has written the
   outputs for (0x0420) x (0x0400 + 2) x 40 ns, the slave falls to SAFE_OP + error, code 0x001B,
-  and its outputs go to their safe state (100 ms with the default registers);
+  and its outputs go to their safe state (100 ms with the default registers; an EL41x2 whose
+  "disable watchdog timer" is set holds its last outputs instead, until the master next writes
+  the AL control);
 - 0x0502 EEPROM control/status (8-byte reads, never busy), 0x0504 word address, 0x0508 data;
 - 0x0600 + 16 i FMMUs (byte-aligned mappings only), 0x0800 + 8 i sync managers (status +5 and
   PDI control +7 read-only);
@@ -36,7 +38,7 @@ from sim.ethercat.coe import CoeServer
 from sim.ethercat.dictionary import assigned, build_dictionary
 from sim.ethercat.frames import APRD, APRW, BRD, BRW, FPRD, FPRW, LRD, LRW, LWR
 from sim.ethercat.sii import INPUT_SM_START, OUTPUT_SM_START
-from sim.ethercat.terminals import DEVICE_TYPE_MDP, MAILBOX_BYTES, Terminal, user_default_outputs
+from sim.ethercat.terminals import DEVICE_TYPE_MDP, MAILBOX_BYTES, Terminal, safe_outputs
 from sim.schema.ethercat import AL_CODES, ERROR, INIT, OP, PRE_OP, SAFE_OP, state_text
 
 __all__ = ["AL_CODES", "INIT", "OP", "PRE_OP", "SAFE_OP", "SlaveController", "StateListener",
@@ -91,6 +93,7 @@ class SlaveController:
         self.last_output_s = 0.0
         self.watchdog_s = 0.0
         self._watchdog_on = False
+        self._held = False  # outputs held at their last value since a watchdog expiry
         self._reset_registers()
 
     def _configured(self) -> None:
@@ -99,7 +102,7 @@ class SlaveController:
         self.outputs, self.inputs = outputs, inputs
         self.output_bytes = (sum(p.bits for p in outputs) + 7) // 8
         self.input_bytes = (sum(p.bits for p in inputs) + 7) // 8
-        self.safe_outputs = (user_default_outputs(self.od.value, len(outputs))
+        self.safe_outputs = (safe_outputs(self.od.value, len(outputs))
                              if 0x4061 in self.od.objects else bytes(self.output_bytes))
 
     # -- state --------------------------------------------------------------------------------
@@ -152,6 +155,9 @@ class SlaveController:
 
     # -- AL control ---------------------------------------------------------------------------
     def _al_control(self) -> None:
+        if self._held:  # the master is back: outputs held after a watchdog expiry are released
+            self._held = False
+            self._configured()
         value = self.mem[_AL_CONTROL]
         requested, ack = value & 0x0F, value & ERROR
         state, error = self.state, bool(self.mem[_AL_STATUS] & ERROR)
@@ -339,4 +345,8 @@ class SlaveController:
         if deadline is None or now < deadline:
             return False
         self.fall(SAFE_OP, 0x001B)
+        if 0x4061 in self.od.objects:  # an EL41x2 whose watchdog is disabled holds its outputs
+            last = bytes(self.mem[OUTPUT_SM_START:OUTPUT_SM_START + self.output_bytes])
+            self.safe_outputs = safe_outputs(self.od.value, len(self.outputs), last)
+            self._held = True
         return True

@@ -10,10 +10,15 @@ Frame k is the k-th frame with a logical datagram (0-based) since the emulator s
 - `mute`: no reply to any frame for `ms` milliseconds from the first frame received (a link still
   coming up: the master's bus scan loses its frames, whatever SOEM resends meanwhile);
 - `status`: bit `bit` of byte `byte` of slave `slave`'s input image is set for `count` frames
-  from `at` (a terminal's status bit: the EL3356's "data invalid" is byte 0, bit 3).
+  from `at` (a terminal's status bit: the EL3356's "data invalid" is byte 0, bit 3);
+- `preset`: CoE object `index`:`sub` of slave `slave` holds `value` from the start (a setting an
+  earlier tool stored in the terminal's EEPROM, e.g. an EL41x2 with its watchdog disabled);
+- `stuck`: slave `slave` acknowledges SDO writes of `index`:`sub` but keeps its value (a setting
+  the terminal does not take: only a read-back shows it).
 On the command line a fault is `KIND:key=value,...`, e.g. `lose:probability=0.001`,
 `lose:at=500,count=20`, `pull:slave=3,at=1000`, `safeop:slave=4,at=1000,code=0x1A`,
-`late:delay_us=1500,at=800,count=3`, `mute:ms=40`, `status:slave=2,byte=0,bit=3,at=500,count=20`.
+`late:delay_us=1500,at=800,count=3`, `mute:ms=40`, `status:slave=2,byte=0,bit=3,at=500,count=20`,
+`preset:slave=4,index=0x4061,sub=1,value=1`, `stuck:slave=2,index=0x8000,sub=0x24`.
 """
 
 from __future__ import annotations
@@ -23,13 +28,14 @@ from typing import Annotated, Literal
 
 from pydantic import Field, TypeAdapter, ValidationError
 
+from sim.ethercat.coe import ObjectDictionary, SdoAbort
 from sim.ethercat.segment import Segment
 from sim.ethercat.sii import INPUT_SM_START
 from sim.schema.configfile import StrictModel
 from sim.schema.ethercat import SAFE_OP
 
 __all__ = ["Fault", "FaultError", "FaultInjector", "LateReplies", "LoseFrames", "MuteStart",
-           "PullCable", "SlaveError", "StatusBit", "parse_fault"]
+           "PresetObject", "PullCable", "SlaveError", "StatusBit", "StuckObject", "parse_fault"]
 
 Frame = Annotated[int, Field(ge=0)]
 
@@ -91,7 +97,50 @@ class StatusBit(StrictModel):
     count: Annotated[int, Field(ge=1)] = 1
 
 
-AnyFault = LoseFrames | PullCable | SlaveError | LateReplies | MuteStart | StatusBit
+class PresetObject(StrictModel):
+    """CoE object `index`:`sub` of slave `slave` (1-based) holds `value` from the start."""
+
+    kind: Literal["preset"] = "preset"
+    slave: Annotated[int, Field(ge=1)]
+    index: Annotated[int, Field(ge=0, le=0xFFFF)]
+    sub: Annotated[int, Field(ge=0, le=0xFF)]
+    value: float
+
+
+class StuckObject(StrictModel):
+    """Slave `slave` (1-based) acknowledges writes of `index`:`sub` and keeps its value."""
+
+    kind: Literal["stuck"] = "stuck"
+    slave: Annotated[int, Field(ge=1)]
+    index: Annotated[int, Field(ge=0, le=0xFFFF)]
+    sub: Annotated[int, Field(ge=0, le=0xFF)]
+
+
+def _apply_coe(fault: PresetObject | StuckObject, od: ObjectDictionary) -> None:
+    """The CoE fault on the slave's dictionary (FaultError naming the object if it has none)."""
+    try:
+        entry = od.entry(fault.index, fault.sub)
+    except SdoAbort as exc:
+        raise FaultError(f"fault {fault.kind}: slave {fault.slave} has no object "
+                         f"0x{fault.index:04X}:{fault.sub:02X} ({exc})") from None
+    if isinstance(fault, PresetObject):
+        entry.value = fault.value if isinstance(entry.value, float) else int(fault.value)
+        for listener in od.listeners:
+            listener(fault.index, fault.sub)
+        return
+    download = od.download
+
+    def acknowledged_not_kept(index: int, sub: int, data: bytes) -> None:
+        if (index, sub) == (fault.index, fault.sub):
+            entry.decode(data)  # a well-formed write is acknowledged
+            return
+        download(index, sub, data)
+
+    od.download = acknowledged_not_kept  # type: ignore[method-assign]
+
+
+AnyFault = (LoseFrames | PullCable | SlaveError | LateReplies | MuteStart | StatusBit
+            | PresetObject | StuckObject)
 Fault = Annotated[AnyFault, Field(discriminator="kind")]
 _FAULT = TypeAdapter(Fault)
 
@@ -126,9 +175,12 @@ class FaultInjector:
     def __init__(self, faults: list[AnyFault], segment: Segment, seed: int = 0) -> None:
         n = len(segment.slaves)
         for f in faults:
-            if isinstance(f, PullCable | SlaveError | StatusBit) and f.slave > n:
+            if isinstance(f, PullCable | SlaveError | StatusBit | PresetObject | StuckObject) \
+                    and f.slave > n:
                 raise FaultError(f"fault {f.kind}: slave: expected a position in 1..{n}, "
                                  f"got {f.slave}")
+            if isinstance(f, PresetObject | StuckObject):
+                _apply_coe(f, segment.slaves[f.slave - 1].od)
         self.faults = faults
         self.segment = segment
         self._rng = random.Random(seed)

@@ -28,11 +28,12 @@ from dataclasses import dataclass, field
 
 from sim.ethercat.coe import BOOL, INT16, INT32, REAL32, RW, UINT8, UINT16, CoeObject, Entry
 from sim.ethercat.coe import DataType as CoeType
+from sim.ethercat.load_cell import FILTER_SETTINGS
 from sim.ethercat.sii import Pdo, PdoEntry, build_sii
 
 __all__ = ["BECKHOFF", "CATALOGUE", "DEVICE_TYPE_MDP", "LOAD_CELL_CAPACITY_N",
            "LOAD_CELL_RATED_MV_V", "MAILBOX_BYTES", "Terminal", "TerminalError",
-           "el3356_counts_per_n", "terminal_for", "user_default_outputs"]
+           "el3356_weight", "safe_outputs", "terminal_for"]
 
 BECKHOFF = 0x00000002
 """Beckhoff's EtherCAT vendor id."""
@@ -72,6 +73,8 @@ class Terminal:
     objects: ObjectsFactory = field(default=_no_objects, compare=False)
     mailbox: bool = True
     vendor_id: int = BECKHOFF
+    load_cell_update_s: float | None = None
+    """An EL3356's process-data update period, s (0: every cycle); None: not a load cell."""
 
     def pdo(self, index: int) -> Pdo:
         """The PDO with this index."""
@@ -134,22 +137,6 @@ _RMB_STATUS = {2: "Overrange", 4: "Data invalid", 7: "Error", 8: "Calibration in
 _RMB_CONTROL = {1: "Start calibration", 2: "Disable calibration", 3: "Input freeze", 5: "Tara"}
 
 
-def _el3356_objects() -> tuple[CoeObject, ...]:
-    return (_settings(0x8000, "RMB Settings", [
-        (0x01, "Mode0 enable filter", BOOL, 1), (0x03, "Mode0 enable averager", BOOL, 1),
-        (0x05, "Symmetric reference potential", BOOL, 1),
-        (0x11, "Mode0 filter settings", UINT16, 0),  # 0: FIR 50 Hz
-        (0x13, "Dynamic filter change time", UINT16, 10),
-        (0x14, "Dynamic filter delta", REAL32, 20.0),
-        (0x21, "Gain", REAL32, 1.0), (0x22, "Tare", REAL32, 0.0),
-        (0x23, "Nominal characteristic value", REAL32, 2.0),  # mV/V
-        (0x24, "Nominal load", REAL32, 5.0), (0x25, "Zero balance", REAL32, 0.0),
-        (0x26, "Gravity of earth", REAL32, 9.80665), (0x27, "Scale factor", REAL32, 1000.0),
-        (0x28, "Reference load", REAL32, 5.0),
-        (0x31, "Calibration interval", UINT16, 1800),  # 100 ms steps: 3 min
-        (0x32, "Self-test multiple", UINT16, 10)]),)
-
-
 LOAD_CELL_RATED_MV_V = 2.0
 """The emulated load cell's rated output (bridge ratio at its capacity), mV/V."""
 LOAD_CELL_CAPACITY_N = 100.0
@@ -157,30 +144,63 @@ LOAD_CELL_CAPACITY_N = 100.0
 STANDARD_GRAVITY = 9.80665
 
 
-def el3356_counts_per_n(value: Callable[[int, int], int | float | str]) -> tuple[float, float]:
-    """(counts per N, counts at 0 N) of the EL3356's INT32 value (0x6000:11) for the emulated
-    load cell, from its 0x8000 settings, as Beckhoff documents the weight calculation
-    (el3356/1975507083): Y_R = bridge ratio, mV/V; Y_L = (Y_R - zero balance 0x8000:25) /
-    (rated output 0x8000:23 - zero balance) x nominal load 0x8000:24; Y_S = Y_L x scale factor
-    0x8000:27; Y_G = Y_S x gravity 0x8000:26 / 9.80665; Y = Y_G x gain 0x8000:21 - tare
-    0x8000:22. A rated output equal to the zero balance gives (0, 0)."""
+def el3356_weight(value: Callable[[int, int], int | float | str]) -> tuple[float, float]:
+    """(counts per mV/V, counts at 0 mV/V) of the EL3356's INT32 value (0x6000:11) from its
+    0x8000 settings, as Beckhoff documents the weight calculation (el3356/1975507083): Y_R =
+    bridge ratio, mV/V; Y_L = (Y_R - zero balance 0x8000:25) / (rated output 0x8000:23 - zero
+    balance) x nominal load 0x8000:24; Y_S = Y_L x scale factor 0x8000:27; Y_G = Y_S x gravity
+    0x8000:26 / 9.80665; Y = Y_G x gain 0x8000:21 - tare 0x8000:22. A rated output equal to the
+    zero balance gives (0, 0)."""
     rated, load, zero = (float(value(0x8000, s)) for s in (0x23, 0x24, 0x25))
     scale, gravity, gain, tare = (float(value(0x8000, s)) for s in (0x27, 0x26, 0x21, 0x22))
     if rated == zero:
         return 0.0, 0.0
     per_mv_v = load / (rated - zero) * scale * gravity / STANDARD_GRAVITY * gain
-    return (LOAD_CELL_RATED_MV_V / LOAD_CELL_CAPACITY_N * per_mv_v,
-            -zero * per_mv_v - tare)
+    return per_mv_v, -zero * per_mv_v - tare
 
 
-EL3356 = Terminal(
-    "EL3356", 0x0D1C3052, 0x00190000, "1-channel strain gauge (load cell) input",
-    pdos=(Pdo(0x1A00, "RMB Status", _bits(0x6000, _RMB_STATUS)),
-          Pdo(0x1A01, "RMB Value (INT32)", (_e(0x6000, 0x11, "Value", INT32),)),
-          Pdo(0x1A02, "RMB Value (Real)", (_e(0x6000, 0x12, "Value (Real)", REAL32),)),
-          Pdo(0x1600, "RMB Control", _bits(0x7000, _RMB_CONTROL))),
-    rx=(0x1600,), tx=(0x1A00, 0x1A01), exclusive=(frozenset({0x1A01, 0x1A02}),),
-    objects=_el3356_objects)
+def _el3356(variant: str, revision: int, update_s: float) -> Terminal:
+    """The EL3356 (`variant` "", cycle 10 ms) or a special version ("-0010": cycle-synchronous,
+    24 bit, with the mode-1 settings and the control word's "Sample mode")."""
+    mode1 = variant == "-0010"
+    control = {**_RMB_CONTROL, **({4: "Sample mode"} if mode1 else {})}
+
+    def objects() -> tuple[CoeObject, ...]:
+        settings = _settings(0x8000, "RMB Settings", [
+            (0x01, "Mode0 enable filter", BOOL, 1),
+            *([(0x02, "Mode1 enable filter", BOOL, 1)] if mode1 else []),
+            (0x03, "Mode0 enable averager", BOOL, 1),
+            *([(0x04, "Mode1 enable averager", BOOL, 1)] if mode1 else []),
+            (0x05, "Symmetric reference potential", BOOL, 1),
+            (0x11, "Mode0 filter settings", UINT16, 0),  # 0: FIR 50 Hz
+            *([(0x12, "Mode1 filter settings", UINT16, 0)] if mode1 else []),
+            (0x13, "Dynamic filter change time", UINT16, 10),
+            (0x14, "Dynamic filter delta", REAL32, 20.0),
+            (0x21, "Gain", REAL32, 1.0), (0x22, "Tare", REAL32, 0.0),
+            (0x23, "Nominal characteristic value", REAL32, 2.0),  # mV/V
+            (0x24, "Nominal load", REAL32, 5.0), (0x25, "Zero balance", REAL32, 0.0),
+            (0x26, "Gravity of earth", REAL32, 9.80665), (0x27, "Scale factor", REAL32, 1000.0),
+            (0x28, "Reference load", REAL32, 5.0),
+            (0x31, "Calibration interval", UINT16, 1800),  # 100 ms steps: 3 min
+            (0x32, "Self-test multiple", UINT16, 10)])
+        for sub in (0x11, 0x12):
+            if sub in settings.entries:
+                settings.entries[sub].highest = FILTER_SETTINGS
+        return (settings,)
+
+    return Terminal(
+        "EL3356" + variant, 0x0D1C3052, revision,
+        "1-channel strain gauge (load cell) input" + (", 24 bit" if mode1 else ""),
+        pdos=(Pdo(0x1A00, "RMB Status", _bits(0x6000, _RMB_STATUS)),
+              Pdo(0x1A01, "RMB Value (INT32)", (_e(0x6000, 0x11, "Value", INT32),)),
+              Pdo(0x1A02, "RMB Value (Real)", (_e(0x6000, 0x12, "Value (Real)", REAL32),)),
+              Pdo(0x1600, "RMB Control", _bits(0x7000, control))),
+        rx=(0x1600,), tx=(0x1A00, 0x1A01), exclusive=(frozenset({0x1A01, 0x1A02}),),
+        objects=objects, load_cell_update_s=update_s)
+
+
+EL3356 = _el3356("", 0x00190000, 0.010)
+EL3356_0010 = _el3356("-0010", 0x0019000A, 0.0)
 
 # -- EL5101 -------------------------------------------------------------------------------------
 _ENC_STATUS = {1: "Latch C valid", 2: "Latch extern valid", 3: "Set counter done",
@@ -243,14 +263,21 @@ def _analog_out(name: str, product_code: int, description: str) -> Terminal:
                     rx=(0x1600, 0x1601), objects=_el41x2_objects)
 
 
-def user_default_outputs(value: Callable[[int, int], int | float | str], channels: int
-                         ) -> bytes:
-    """An EL41x2's outputs outside OP: per channel its user default (0x4063 / 0x40A3) where
-    "enable user default output" (0x4061:02 / 0x40A1:02) is set, else the manufacturer's 0."""
+def safe_outputs(value: Callable[[int, int], int | float | str], channels: int,
+                 last: bytes | None = None) -> bytes:
+    """An EL41x2's outputs outside OP, per channel: its user default (0x4063 / 0x40A3) where
+    "enable user default output" (0x4061:02 / 0x40A1:02) is set, else the manufacturer's 0; after
+    a watchdog expiry (`last`: the outputs written last) a channel whose "disable watchdog timer
+    to set output" (0x4061:01 / 0x40A1:01) is set keeps its last value instead (el41xx/
+    1852591627: "FALSE: The watchdog is active ... the analog output value will be set to either
+    the manufacturer's or the user's default value")."""
     counts = []
     for ch in range(channels):
         features, default = (0x4061, 0x4063) if ch == 0 else (0x40A1, 0x40A3)
-        counts.append(int(value(default, 0)) if value(features, 0x02) else 0)
+        if last is not None and value(features, 0x01):
+            counts.append(struct.unpack_from("<h", last, 2 * ch)[0])
+        else:
+            counts.append(int(value(default, 0)) if value(features, 0x02) else 0)
     return struct.pack(f"<{channels}h", *counts)
 
 
@@ -259,7 +286,7 @@ _AI_STATUS = {1: "Underrange", 2: "Overrange", 7: "Error", 16: "TxPDO Toggle"}
 
 CATALOGUE: tuple[Terminal, ...] = (
     Terminal("EK1100", 0x044C2C52, 0x00120000, "EtherCAT coupler", mailbox=False),
-    EL3356,
+    EL3356, EL3356_0010,
     Terminal("EL3102", 0x0C1E3052, 0x00140000, "2-channel analog input +-10 V, 16 bit",
              pdos=tuple(Pdo(0x1A00 + 2 * ch, f"AI Standard Channel {ch + 1}",
                             (*_bits(0x6000 + 0x10 * ch, _AI_STATUS),
@@ -272,11 +299,17 @@ CATALOGUE: tuple[Terminal, ...] = (
 )
 
 
-def terminal_for(vendor_id: int, product_code: int) -> Terminal:
-    """The emulated terminal with this identity; `TerminalError` lists the known ones."""
-    for t in CATALOGUE:
-        if (t.vendor_id, t.product_code) == (vendor_id, product_code):
+def terminal_for(vendor_id: int, product_code: int, revision: int | None = None) -> Terminal:
+    """The emulated terminal with this identity: of the variants of one product, the one whose
+    revision's low word (Beckhoff: "the special terminal number", -0010 = 0x000A) is
+    `revision`'s (the standard one if `revision` is None); `TerminalError` lists the known."""
+    variants = [t for t in CATALOGUE if (t.vendor_id, t.product_code) == (vendor_id, product_code)]
+    special = 0 if revision is None else revision & 0xFFFF
+    for t in variants:
+        if t.revision & 0xFFFF == special:
             return t
+    if variants:
+        return variants[0]
     known = ", ".join(f"{t.name} (0x{t.vendor_id:08X}/0x{t.product_code:08X})" for t in CATALOGUE)
     raise TerminalError(f"slave vendor/product: expected one of {known}, "
                         f"got 0x{vendor_id:08X}/0x{product_code:08X}")

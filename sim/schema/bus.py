@@ -27,8 +27,8 @@ from pydantic import Field, model_validator
 from sim.schema.configfile import KeyProblems, StrictModel, load_model
 
 __all__ = ["COE_TYPES", "ENTRY_TYPES", "BusConfig", "CoeRead", "CoeWrite", "Offsets",
-           "SignalSpec", "Signals", "SlaveSpec", "StatusBit", "load_bus", "parse_object",
-           "pdo_offsets"]
+           "SignalSpec", "Signals", "SlaveSpec", "StatusBit", "dac_safe_state_objects",
+           "fixed_outputs", "load_bus", "parse_object", "pdo_offsets"]
 
 ENTRY_TYPES: dict[str, str] = {"u8": "<B", "s8": "<b", "u16": "<H", "s16": "<h", "u32": "<I",
                                "s32": "<i"}
@@ -93,6 +93,9 @@ class SlaveSpec(StrictModel):
     revision: U32 | None = None
     startup: list[CoeWrite] = Field(default_factory=list)
     record: list[CoeRead] = Field(default_factory=list)
+    outputs: list[CoeWrite] = Field(default_factory=list)
+    """Process-data outputs the master holds at a fixed value from bring-up on, each placed by
+    its object in the mapping read over CoE (e.g. the EL3356's "Disable calibration" 0x7000:02)."""
 
 
 Offsets = dict[tuple[int, int], tuple[int, int]]
@@ -123,6 +126,22 @@ def _place(where: str, obj: str, offsets: Offsets, bits: int | None) -> int:
     if bits is not None and length != bits:
         raise ValueError(f"{where}: {obj} is mapped with {length} bits, the type has {bits}")
     return bit
+
+
+def fixed_outputs(writes: list[CoeWrite], offsets: Offsets, size: int, where: str) -> bytes:
+    """An output image of `size` bytes with each of `writes` at its object's place in `offsets`
+    (its low bits, as many as the object is mapped with); ValueError naming `where` and the
+    object if it is not mapped or its value does not fit."""
+    image = 0
+    for w in writes:
+        bit = _place(where, w.object, offsets, None)
+        length = offsets[parse_object(w.object)][1]
+        value = int(w.value)
+        if not 0 <= value < 1 << length:
+            raise ValueError(f"{where}: {w.object}: expected a value of {length} bits, got "
+                             f"{w.value:g}")
+        image |= value << bit
+    return image.to_bytes(size, "little")
 
 
 class StatusBit(StrictModel):
@@ -254,6 +273,15 @@ class Signals(StrictModel):
     drive: SignalSpec
 
 
+def dac_safe_state_objects(drive: SignalSpec) -> tuple[int, int]:
+    """(feature bits, user default output) objects of the EL41x2 channel `drive` is on: 0x4061 /
+    0x4063 for channel 1, 0x40A1 / 0x40A3 for channel 2 (el41xx/1852591627): :01 "disable
+    watchdog timer to set output", :02 "enable user default output", the default at :00."""
+    channel_2 = (parse_object(drive.object)[1] == 2 if drive.object is not None
+                 else (drive.byte_offset or 0) >= 2)
+    return (0x40A1, 0x40A3) if channel_2 else (0x4061, 0x4063)
+
+
 class BusConfig(StrictModel):
     """A rig's EtherCAT segment: master interface, expected slaves in bus order, signal map and
     cycle timing (s, us, ms as named)."""
@@ -288,13 +316,15 @@ class BusConfig(StrictModel):
         output" 0x4061:02 / 0x40A1:02 = 1 and the default 0x4063:00 / 0x40A3:00, channel 1 / 2):
         a bus file whose count 0 is not 0 V of drive must set it to the count of 0 V."""
         d = self.signals.drive
+        features, default = dac_safe_state_objects(d)
+        index = self.slave_index(d.slave)
+        writes = {parse_object(w.object): w.value for w in self.slaves[index].startup}
+        if writes.get((features, 0x01)):
+            return [(("slaves", index, "startup"), f"{features:#06x}:01 = 1 disables the DAC's "
+                     f"watchdog: its output would stay at the last drive when the master stops "
+                     f"(EL41x2 \"disable watchdog timer to set output\"); refused", 1)]
         if abs(d.value(0)) <= abs(d.scale) / 2:
             return []
-        channel_2 = (parse_object(d.object)[1] == 2 if d.object is not None
-                     else (d.byte_offset or 0) >= 2)
-        features, default = (0x40A1, 0x40A3) if channel_2 else (0x4061, 0x4063)
-        writes = {parse_object(w.object): w.value
-                  for w in self.slaves[self.slave_index(d.slave)].startup}
         if writes.get((features, 0x02)) == 1 and writes.get((default, 0x00)) == d.count(0.0):
             return []
         return [(("signals", "drive"), f"the DAC's safe state (count 0 outside OP and on "

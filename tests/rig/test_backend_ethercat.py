@@ -73,7 +73,7 @@ def test_rig_bus_scan_and_check_against_the_emulated_segment(link, emulate, bus_
     assert res.exit_code == 0, res.output
     rows = [line.split() for line in res.output.splitlines()[1:]]
     assert [(r[0], r[1], r[3]) for r in rows] == [
-        ("1", "EK1100", "0x044C2C52"), ("2", "EL3356", "0x0D1C3052"),
+        ("1", "EK1100", "0x044C2C52"), ("2", "EL3356-0010", "0x0D1C3052"),
         ("3", "EL5101", "0x13ED3052"), ("4", "EL4132", "0x10243052")]
     assert {r[5] for r in rows} == {"PRE_OP"}
     res = runner.invoke(app, ["bus", "check", str(REFERENCE), "--iface", link[0]])
@@ -90,17 +90,18 @@ def test_rig_bus_scan_and_check_against_the_emulated_segment(link, emulate, bus_
 
 
 @pytest.mark.parametrize("emulated, master_changes, match", [
-    ("EK1100,EL3356,EL5101,EL4102", {}, r"slave 4: expected EL4132 \(vendor 0x00000002, product "
-                                        r"0x10243052, revision 0x03FD0000\), found EL4102 "
-                                        r".*product 0x10063052"),
-    ("EK1100,EL3356,EL5101,EL4132", {"0x10243052": "0x10243053"},
+    ("EK1100,EL3356-0010,EL5101,EL4102", {},
+     r"slave 4: expected EL4132 \(vendor 0x00000002, product 0x10243052, revision 0x03FD0000\), "
+     r"found EL4102 .*product 0x10063052"),
+    ("EK1100,EL3356-0010,EL5101,EL4132", {"0x10243052": "0x10243053"},
      r"slave 4: expected EL4132 \(vendor 0x00000002, product 0x10243053, revision 0x03FD0000\), "
      r"found EL4132 \(vendor 0x00000002, product 0x10243052"),
-    ("EK1100,EL3356,EL5101,EL4132", {"revision: 0x04000000": "revision: 0x03FC0000"},
+    ("EK1100,EL3356-0010,EL5101,EL4132", {"revision: 0x04000000": "revision: 0x03FC0000"},
      r"slave 3: expected EL5101 \(vendor 0x00000002, product 0x13ED3052, "
      r"revision 0x03FC0000\), found EL5101 \(.*revision 0x04000000\)"),
-    ("EK1100,EL3356,EL4132", {}, r"(?s)slave count: expected 4, found 3.*slave 3: expected EL5101"
-                                 r".*slave 4: expected EL4132 .*found nothing"),
+    ("EK1100,EL3356-0010,EL4132", {},
+     r"(?s)slave count: expected 4, found 3.*slave 3: expected EL5101"
+     r".*slave 4: expected EL4132 .*found nothing"),
 ])
 def test_a_bus_that_does_not_match_is_refused_naming_the_slave_and_nothing_is_driven(
         link, emulate, bus_file, emulated, master_changes, match):
@@ -134,7 +135,7 @@ def test_a_bus_scan_that_loses_its_frames_is_read_again(link, emulate, bus_file,
     backend = _backend(link, bus_file())
     if match is None:
         info = backend.open()
-        assert "EK1100, EL3356, EL5101, EL4132" in info.description
+        assert "EK1100, EL3356-0010, EL5101, EL4132" in info.description
         assert all(row[3] for row in _run(backend, [1.0] * 50))  # it exchanges
     else:
         with pytest.raises(BusMismatch, match=match):
@@ -470,8 +471,8 @@ def test_the_load_cells_settings_are_read_into_the_start_record(link, emulate, b
     backend = _backend(link, bus_file())
     info = backend.open()
     backend.close()
-    assert info.details["coe"] == ("slave 2 (EL3356): 0x8000:23=2 0x8000:24=100 0x8000:25=0 "
-                                   "0x8000:27=1000 0x8000:01=1 0x8000:11=0")
+    assert info.details["coe"] == ("slave 2 (EL3356-0010): 0x8000:23=2 0x8000:24=100 0x8000:25=0 "
+                                   "0x8000:27=1000 0x8000:01=0 0x8000:11=0")
 
 
 def test_a_wrong_nominal_load_reads_a_wrong_force_and_the_start_record_shows_it(link, emulate,
@@ -494,9 +495,9 @@ def test_a_coe_write_the_slave_refuses_refuses_the_bus_naming_the_abort(link, em
                       "      - {object: \"0x8000:99\", type: u8, value: 1}\n"})
     emu = emulate(bus)
     backend = _backend(link, bus)
-    with pytest.raises(BackendError, match=r"slave 2 \(EL3356\): CoE write 0x8000:99 = 1 \(u8\) "
-                                           r"refused: SDO abort 0x06090011 \(Subindex does not "
-                                           r"exist\)"):
+    with pytest.raises(BackendError, match=r"slave 2 \(EL3356-0010\): CoE write 0x8000:99 = 1 "
+                                           r"\(u8\) refused: SDO abort 0x06090011 \(Subindex "
+                                           r"does not exist\)"):
         backend.open()
     backend.close()
     events = emu.stop()
@@ -532,10 +533,10 @@ def test_a_status_bit_of_the_load_cell_makes_the_cycle_bad_and_is_named(link, em
         backend.close()
         assert backend.stats.status_errors == 3 and backend.stats.lost_frames == 0
         assert max(r[4] for r in rows) == 3 and rows[-1][3]
-        assert backend._sample.why == "slave 2 (EL3356) status: data invalid"
+        assert backend._sample.why == "slave 2 (EL3356-0010) status: data invalid"
     else:
         with pytest.raises(BackendError, match=r"11 consecutive bad cycles \(max_bad_cycles = "
-                                               r"10\); last: slave 2 \(EL3356\) status: data "
+                                               r"10\); last: slave 2 \(EL3356-0010\) status: data "
                                                r"invalid$"):
             _run(backend, [1.0] * 300)
         backend.close()

@@ -162,7 +162,7 @@ FAULT_AT = 1500  # process-data frames from the emulator's start: about 1.4 s in
      r"^backend fault: .*working counter 3, expected 8: slave 3 \(EL5101\) does not answer "
      r"\(cable pulled or slave lost\); slave 4 \(EL4132\) does not answer"),
     (f"status:slave=2,byte=0,bit=3,at={FAULT_AT},count=30", "aborted",
-     r"^backend: 10 consecutive bad cycles \(max_bad_cycles = 10\); last: slave 2 \(EL3356\) "
+     r"^backend: 10 consecutive bad cycles \(max_bad_cycles = 10\); last: slave 2 \(EL3356-0010\) "
      r"status: data invalid$"),
     (f"safeop:slave=4,at={FAULT_AT},code=0x1A", "aborted",
      r"^backend fault: .*working counter 6, expected 8: slave 4 \(EL4132\) left OP: "

@@ -132,7 +132,8 @@ def test_terminal_sizes_match_the_datasheet_layouts():
     sizes = {t.name: (t.input_bytes, t.output_bytes) for t in CATALOGUE}
     # defaults: EL3356 0x1A00 + 0x1A01 / 0x1600; EL5101 "Standard 16 Bit (MDP 511)" 0x1A03 /
     # 0x1602 (6 and 4 bytes, Beckhoff's "(6.0)", "(4.0)"); EL41x2 two INT16
-    assert sizes == {"EK1100": (0, 0), "EL3356": (6, 2), "EL3102": (8, 0), "EL5101": (6, 4),
+    assert sizes == {"EK1100": (0, 0), "EL3356": (6, 2), "EL3356-0010": (6, 2), "EL3102": (8, 0),
+                     "EL5101": (6, 4),
                      "EL4132": (0, 4), "EL4102": (0, 4)}
     legacy = EL5101_LEGACY
     assert (sum(p.bits for p in legacy[1]) // 8, sum(p.bits for p in legacy[0]) // 8) == (5, 3)
@@ -296,6 +297,25 @@ def test_watchdog_puts_outputs_safe_and_falls_to_safe_op_with_0x001b():
     assert dac.watchdog_s == pytest.approx(0.05, rel=1e-12)
 
 
+@pytest.mark.parametrize("disabled", [False, True])
+def test_a_dac_whose_watchdog_is_disabled_holds_its_last_output(disabled):
+    # EL41x2 0x4061:01 "disable watchdog timer to set output": with it the output stays at the
+    # last value when the frames stop (the exciter stays driven), until the master is back
+    seg = _segment("EK1100", "EL4132")
+    _configure(seg)
+    dac = seg.slaves[1]
+    _request(seg, PRE_OP, now=10.0)
+    dac.od.download(0x4061, 0x01, bytes([disabled]))
+    for state in (SAFE_OP, OP):
+        _request(seg, state, now=10.0)
+    _send(seg, (LRW, 0, struct.pack("<hh", 12000, -700)), now=10.0)
+    assert seg.check_watchdogs(10.2) == [dac]
+    held = struct.pack("<hh", 12000, 0) if disabled else bytes(4)  # channel 2's is still on
+    assert dac.output_image() == held
+    _request(seg, INIT, now=11.0)  # the master back: the safe state again
+    assert dac.output_image() == bytes(4)
+
+
 def test_cable_pull_leaves_the_slaves_beyond_unreachable():
     seg = _segment("EK1100", "EL3356", "EL5101", "EL4132")
     seg.pull_cable(2)
@@ -320,7 +340,7 @@ def test_malformed_frames_are_refused():
 # -- binding -------------------------------------------------------------------------------------
 def test_binding_inverts_the_calibration_and_steps_once_per_call():
     config = load_bus(REFERENCE)
-    seg = _segment("EK1100", "EL3356", "EL5101", "EL4132")
+    seg = _segment("EK1100", "EL3356-0010", "EL5101", "EL4132")
     _configure(seg)
     for state in (PRE_OP, SAFE_OP, OP):
         _request(seg, state)
@@ -328,13 +348,14 @@ def test_binding_inverts_the_calibration_and_steps_once_per_call():
                                                              compliance_m_per_n=1e-3))
     drive_count = 9830  # 2.99998 V
     _send(seg, (LWR, 0, bytes(6) + struct.pack("<hh", drive_count, 0)))
+    cell = seg.slaves[1].od
+    cell.download(0x8000, 0x01, b"\x00")  # its filter off: the value is each cycle's force
     binding.step()
     assert binding.drive_v == pytest.approx(drive_count * 10 / 32767, rel=1e-12)
     # the EL3356's value is what the terminal computes from its 0x8000 settings (defaults here:
     # 50 counts a newton for the emulated 2 mV/V, 100 N cell), not the bus file's 1 mN a count
     _, value = struct.unpack_from("<Hi", seg.slaves[1].mem, INPUT_SM_START)
     assert value == round(2.0 * binding.drive_v * 50.0)
-    cell = seg.slaves[1].od
     for sub, rated in ((0x23, 2.0), (0x24, 100.0), (0x27, 1000.0)):  # as reference.yaml writes
         cell.download(0x8000, sub, struct.pack("<f", rated))
     binding.step()
@@ -348,7 +369,7 @@ def test_binding_inverts_the_calibration_and_steps_once_per_call():
 
 
 def test_binding_of_a_line_without_the_configured_encoder_leaves_it_unbound():
-    seg = _segment("EK1100", "EL3356", "EL4132")
+    seg = _segment("EK1100", "EL3356-0010", "EL4132")
     binding = ProcessBinding(load_bus(REFERENCE), seg.slaves, LinearPlant())
     assert binding.unbound == ["displacement"]
     binding.step()
@@ -430,6 +451,19 @@ def test_mute_drops_every_reply_for_its_time_from_the_first_frame():
     assert not FaultInjector([], _segment("EK1100")).mute(0.0)
 
 
+def test_coe_faults_preset_a_setting_or_keep_it_against_writes():
+    seg = _segment("EK1100", "EL4132")
+    dac = seg.slaves[1]
+    FaultInjector([parse_fault("preset:slave=2,index=0x4061,sub=1,value=1"),
+                   parse_fault("stuck:slave=2,index=0x4063,sub=0")], seg)
+    assert dac.od.value(0x4061, 0x01) == 1
+    _request(seg, PRE_OP)
+    dac.od.download(0x4063, 0, struct.pack("<h", 16384))  # acknowledged, not kept
+    assert dac.od.value(0x4063, 0) == 0
+    with pytest.raises(FaultError, match=r"slave 2 has no object 0x8000:24"):
+        FaultInjector([parse_fault("stuck:slave=2,index=0x8000,sub=0x24")], seg)
+
+
 def test_random_losses_follow_the_probability():
     inj = FaultInjector([parse_fault("lose:probability=0.1")], _segment("EK1100"), seed=3)
     lost = sum(inj.lose(k) for k in range(20000))
@@ -455,6 +489,10 @@ def _bus(**changes: str) -> str:
     ("range: [-32767, 32767]", "range: [-40000, 32767]", r"signals.drive.range: expected lo < hi"),
     ("type: s32", "type: f32", r"signals.force.type"),
     ("watchdog_ms: 100 ", "watchdogs_ms: 100 ", r"watchdogs_ms: unknown key"),
+    ("  - {name: EL4132, vendor_id: 0x00000002, product_code: 0x10243052, revision: 0x03FD0000}",
+     "  - {name: EL4132, vendor_id: 0x00000002, product_code: 0x10243052, revision: 0x03FD0000,\n"
+     "     startup: [{object: \"0x4061:01\", type: u8, value: 1}]}",
+     r"rig.yaml:\d+: slaves\[3\]\.startup: 0x4061:01 = 1 disables the DAC's watchdog"),
 ])
 def test_bad_bus_files_are_refused_with_file_and_line(old, new, match):
     with pytest.raises(ConfigError, match=match):
@@ -463,7 +501,7 @@ def test_bad_bus_files_are_refused_with_file_and_line(old, new, match):
 
 def test_both_bus_files_load_and_name_their_drive_range():
     ref, alt = load_bus(REFERENCE), load_bus("configs/rig/alt.yaml")
-    assert [s.name for s in ref.slaves] == ["EK1100", "EL3356", "EL5101", "EL4132"]
+    assert [s.name for s in ref.slaves] == ["EK1100", "EL3356-0010", "EL5101", "EL4132"]
     assert [s.name for s in alt.slaves] == ["EK1100", "EL3102", "EL5101", "EL4102"]
     assert ref.drive_limit_v() == pytest.approx(10.0, rel=1e-9)
     assert alt.drive_limit_v() == pytest.approx(5.0, rel=1e-9)
