@@ -28,6 +28,7 @@ from scipy import signal
 from analysis.campaign_data import RunSettings, scan_campaign
 from analysis.report import write_html, write_json
 from analysis.study import analyze
+from sim.schema.runfile import HDF5_LIBVER
 
 FS_HZ = 1000.0
 SCENARIOS = {"safe": 4.0e3, "bolt": 3.8e3, "damper": 4.0e3}   # stiffness, N/m
@@ -70,7 +71,7 @@ def write_campaign(root: Path, levels: int, reps: int, seconds: float) -> int:
 
 
 def _write_run(path: Path, samples: np.ndarray, config: str, metadata: dict) -> None:
-    with h5py.File(path, "w", libver="latest") as f:
+    with h5py.File(path, "w", libver=HDF5_LIBVER) as f:
         f.attrs["format"], f.attrs["format_version"] = "rig.run", 1
         start = f.create_group("start")
         start.attrs["cycle_s"], start.attrs["mode"] = 1.0 / FS_HZ, "virtual"

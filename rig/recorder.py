@@ -41,6 +41,7 @@ from sim.schema.runfile import (
     CONFIG_YAML,
     FORMAT,
     FORMAT_VERSION,
+    HDF5_LIBVER,
     METADATA,
     SAMPLES,
     START,
@@ -110,7 +111,7 @@ class Recorder:
 
     def begin(self, start: StartRecord) -> None:
         """Create the file, write the start record, create every object, switch to SWMR."""
-        f = h5py.File(self.path, "w-", libver="latest")
+        f = h5py.File(self.path, "w-", libver=HDF5_LIBVER)
         try:
             self._write_start(f, start)
             f.swmr_mode = True

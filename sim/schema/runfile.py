@@ -18,12 +18,17 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-__all__ = ["ASIDE", "BUS_COUNTS", "CONFIG_YAML", "FORMAT", "FORMAT_VERSION", "METADATA", "RUNS",
+__all__ = ["ASIDE", "BUS_COUNTS", "CONFIG_YAML", "FORMAT", "FORMAT_VERSION", "HDF5_LIBVER",
+           "METADATA", "RUNS",
            "SAMPLES", "START", "STOP", "STOP_FIELDS", "SUPPORTED_VERSIONS", "RunFileError",
            "RunMetadata", "Truth", "run_files"]
 
 FORMAT = "rig.run"
 FORMAT_VERSION = 1
+HDF5_LIBVER = ("v110", "v110")
+"""HDF5 object formats the run files are written with (h5py `libver`, low and high bound):
+those of HDF5 1.10, which SWMR needs and the HDF5 tools of a stable Debian (12: 1.10.8) read;
+with "latest" (HDF5 1.14's formats) Debian 12's `h5dump` cannot read a bool attribute."""
 SUPPORTED_VERSIONS = (1,)
 """Versions the reader reads."""
 

@@ -8,6 +8,7 @@ import json
 import math
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -217,11 +218,13 @@ from rig.loop.cycle import run_once
 from rig.recorder import Recorder
 limits = Limits(max_force_n=50, max_displacement_m=0.1, max_drive_v=5, max_drive_slew_v_per_s=1e3)
 first = run_once(LinearBackend(), SineStimulus(duration_s=1.0),
-                 Recorder(sys.argv[1], config_yaml="run: 1\\n", metadata={"run": 1}),
+                 Recorder(sys.argv[1], config_yaml="run: 1\\n",
+                          metadata={"run": 1, "feedforward": True}),
                  limits=limits, realtime=False, ramp_s=0.05)
 print(first.end_status, flush=True)
 run_once(LinearBackend(), SineStimulus(duration_s=60.0),
-         Recorder(sys.argv[2], config_yaml="run: 2\\n", metadata={"run": 2}),
+         Recorder(sys.argv[2], config_yaml="run: 2\\n",
+                  metadata={"run": 2, "feedforward": False}),
          limits=limits, realtime=True, ramp_s=0.05)
 """
 
@@ -255,7 +258,7 @@ def test_a_sigkill_leaves_complete_runs_intact_and_the_killed_run_readable(tmp_p
     assert first.end_status == "complete" and len(first.samples) == first.stop["cycles"] == 1051
     run = read_run(killed)
     assert run.status == "incomplete" and run.end_status == "incomplete" and run.stop == {}
-    assert run.metadata == {"run": 2} and run.config_yaml == "run: 2\n"
+    assert run.metadata == {"run": 2, "feedforward": False} and run.config_yaml == "run: 2\n"
     rows = len(run.samples)
     np.testing.assert_allclose(run.column("time_s"), np.arange(rows) * 1e-3, rtol=0, atol=1e-9)
     assert not np.isnan(run.samples).any()
@@ -264,6 +267,28 @@ def test_a_sigkill_leaves_complete_runs_intact_and_the_killed_run_readable(tmp_p
                      + run.column("lateness_s")[-1])
     print(f"lost before the kill: {kill_time - last_row_wall:.3f} s")
     assert 0 < kill_time - last_row_wall <= 1.0
+    # the HDF5 tools of a stable Debian (hdf5-tools 1.10.8) read both (objects of format 1.10);
+    # the killed file is still marked open for writing (SWMR), which HDF5's own `h5clear -s`
+    # clears (on a copy: our reader needs no such step)
+    _h5dump_reads(done)
+    assert _h5dump(killed).returncode == 1
+    cleared = tmp_path / "killed-cleared.h5"
+    shutil.copy(killed, cleared)
+    subprocess.run(["h5clear", "-s", str(cleared)], check=True)
+    _h5dump_reads(cleared)
+
+
+def _h5dump(path: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(["h5dump", "-H", str(path)], capture_output=True, text=True)
+
+
+def _h5dump_reads(path: Path) -> None:
+    """`h5dump -H` (Debian's hdf5-tools, HDF5 1.10) prints the run file's whole structure."""
+    dump = _h5dump(path)
+    assert dump.returncode == 0, dump.stderr
+    for name in ('GROUP "start"', 'ATTRIBUTE "feedforward"', 'DATASET "samples"',
+                 'DATASET "config_yaml"'):
+        assert name in dump.stdout, name
 
 
 class FailingSink(Capture):
