@@ -4,6 +4,10 @@
     rig bus check configs/rig/reference.yaml   does the bus match the file? (exit 2 if not)
     rig bus virtual up|down                    the veth pair ecm0 <-> ecs0 for the emulator
 
+`virtual down` removes only a pair rig made (marked with the interface alias
+`sim.ethercat.link.MARK`); any other interface is refused (exit 2) and left, and so is a name that
+is not an interface name.
+
 The emulator itself is `python -m sim.ethercat --iface ecs0 --bus FILE` (docs/ethercat.md); `rig
 acquire` starts it per run, and the veth pair, for a campaign with `rig.emulator`. Scanning and
 checking need root (raw sockets); so does the veth pair.
@@ -75,10 +79,12 @@ def check_command(
 @app.command("virtual")
 def virtual_command(
         action: Annotated[Literal["up", "down"], typer.Argument(help="up: create the pair and "
-                                                                "set it up; down: remove it.")],
+                                                                "set it up; down: remove it (only "
+                                                                "a pair rig made).")],
         master: Annotated[str, typer.Option(help="The master's end.")] = "ecm0",
         emulator: Annotated[str, typer.Option(help="The emulator's end.")] = "ecs0") -> None:
-    """Create or remove the veth pair of the emulated segment (idempotent, root)."""
+    """Create or remove the veth pair of the emulated segment (idempotent, root); exit 2 for a
+    bad name or an interface rig did not make, which is left as it is."""
     from sim.ethercat.link import LinkError, veth_down, veth_up
 
     try:
