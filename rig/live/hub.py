@@ -5,6 +5,8 @@
   an .rrd file as it comes, `--serve-grpc` keeping the last `server_memory_limit` of it for viewers
   that connect (`rerun rerun+http://HOST:PORT/proxy`); `--view` adds a viewer connected to it.
 - `view` alone: the viewer is the hub (it listens on `port`; a viewer already there is reused).
+- `bind` is checked by `rig.live.address`: rig connects only to this host (loopback for
+  `0.0.0.0`/`::`), and says on stderr, once, when the hub it starts is reachable from other hosts.
 
 A hub runs in its own process, so its memory is bounded by its limits, whoever connects or not.
 `close()` stops the server (SIGINT), gives the .rrd file rerun's footer (`rerun rrd migrate`) and
@@ -27,6 +29,7 @@ from pathlib import Path
 
 import rerun_cli
 
+from rig.live.address import bind_address
 from rig.live.view import LiveViewFactory
 from rig.live.wire import LiveTarget, reachable
 
@@ -86,6 +89,7 @@ class LiveHub:
             raise HubError(f"port: expected 1..65535, got {options.port}")
         if options.rrd is not None and options.rrd.exists():
             raise HubError(f"--rrd: expected a new file, got existing {options.rrd}")
+        self.address = bind_address(options.bind)  # BindError: not this host's
         self.options = options
         self.server: subprocess.Popen[bytes] | None = None
         self.viewer: subprocess.Popen[bytes] | None = None
@@ -96,8 +100,7 @@ class LiveHub:
         o = self.options
         if not o.wanted:
             return None
-        host = "127.0.0.1" if o.bind in ("0.0.0.0", "::") else o.bind
-        self.url = f"rerun+http://{host}:{o.port}/proxy"
+        self.url = self.address.url(o.port)
         if o.serve or o.rrd is not None:
             args = [rerun_binary(), "--bind", o.bind, "--port", str(o.port),
                     "--server-memory-limit", o.server_memory_limit if o.serve else "0B"]
@@ -107,13 +110,16 @@ class LiveHub:
                 o.rrd.parent.mkdir(parents=True, exist_ok=True)
                 args += ["--save", str(o.rrd)]
             if reachable(self.url):
-                raise HubError(f"--port: expected a free port, {o.port} is in use on {host}")
+                raise HubError(f"--port: expected a free port, {o.port} is in use on "
+                               f"{self.address.probe}")
+            self._warn_if_exposed()
             self.server = self._spawn(args, detach=False)
             self._wait_listening("rerun server")
             if o.view:
                 self.viewer = self._spawn([rerun_binary(), "--connect", self.url,
                                            "--memory-limit", o.memory_limit], detach=True)
         elif not reachable(self.url):  # view alone: a viewer already listening is reused
+            self._warn_if_exposed()
             self.viewer = self._spawn([rerun_binary(), "--port", str(o.port), "--bind", o.bind,
                                        "--memory-limit", o.memory_limit, "--expect-data-soon"],
                                       detach=True)
@@ -143,6 +149,12 @@ class LiveHub:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+    def _warn_if_exposed(self) -> None:
+        """Say on stderr that the hub about to start can be reached from other hosts."""
+        warning = self.address.warning(self.options.port)
+        if warning:
+            print(warning, file=sys.stderr)
 
     @staticmethod
     def _spawn(args: list[str], *, detach: bool) -> subprocess.Popen[bytes]:
