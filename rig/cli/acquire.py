@@ -170,7 +170,8 @@ def acquire(
         serve: Annotated[bool, typer.Option(
             "--serve", help="Serve the live recording over gRPC for a viewer elsewhere.")] = False,
         bind: Annotated[str, typer.Option(
-            "--bind", help="Address to serve on (--serve); loopback by default.")] = "127.0.0.1",
+            "--bind", help="IP address to serve on (--serve): loopback by default; one "
+                      "other hosts can reach is warned of (no authentication).")] = "127.0.0.1",
 ) -> None:
     """Run a campaign: scenarios x levels x repetitions of a constant-force chirp, into HDF5."""
     from rig.campaign import Selection, run_campaign

@@ -4,7 +4,8 @@
     rig view out/demo/runs/safe/L1-1N/rep01.h5 --rrd rep01.rrd      the recording, into a file
     rig view out/demo --serve --bind 0.0.0.0                        for a viewer elsewhere
 
-Exit codes: 0 done, 2 bad input (no run file, nothing to show on, an existing --rrd file).
+Exit codes: 0 done, 2 bad input (no run file, nothing to show on, an existing --rrd file, a --bind
+address that is not this host's).
 """
 
 from __future__ import annotations
@@ -31,7 +32,8 @@ def view(
         serve: Annotated[bool, typer.Option(
             "--serve", help="Serve the recording over gRPC until Ctrl-C.")] = False,
         bind: Annotated[str, typer.Option(
-            "--bind", help="Address to serve on (--serve).")] = "127.0.0.1",
+            "--bind", help="IP address to serve on (--serve): loopback by default; one "
+                      "other hosts can reach is warned of (no authentication).")] = "127.0.0.1",
         port: Annotated[int, typer.Option("--port", help="gRPC port of the hub.")] = 9876,
 ) -> None:
     """Replay recorded runs into rerun: the same entities and layout as the live view."""

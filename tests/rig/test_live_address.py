@@ -146,7 +146,8 @@ def test_a_hub_other_hosts_can_reach_is_warned_once_and_probed_on_loopback(
     assert target is not None
     loopback = "127.0.0.1" if bind == "0.0.0.0" else "::1"
     assert target.url == f"rerun+http://{'[::1]' if bind == '::' else loopback}:{port}/proxy"
-    assert ["--bind", bind] == spawned[0][1:3] or ["--bind", bind] == spawned[0][3:5]
+    (args,) = [a for a in spawned if "--bind" in a]  # the hub; a viewer connects to it
+    assert args[args.index("--bind") + 1] == bind
     warnings = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
     assert warnings == [f"warning: --bind {bind} lets other hosts reach rerun's gRPC server on "
                         f"port {port}, which has no authentication: anyone who reaches it can "
