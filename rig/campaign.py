@@ -7,8 +7,12 @@ With real hardware everything runs in this process, in order, and the operator i
 structure up before each scenario; over the emulated segment that `rig.emulator` starts per run
 (`rig.backends.emulated`) nobody is asked: each run's emulator takes its scenario and seed.
 
-Ctrl-C: the run in progress ramps its drive to zero and is recorded as aborted; no other run
-starts.
+Stop signals (Ctrl-C, SIGTERM, SIGHUP: `rig.loop.signals`): every run in progress ramps its drive
+to zero and is recorded as aborted (`interrupted` / `terminated`); no other run starts. The
+worker processes end with the campaign's process, however it ends (SIGKILL included): the
+kernel sends them SIGTERM (PR_SET_PDEATHSIG), their runs stop in order, and they exit. The
+campaign folder is locked while the campaign runs, worker processes included
+(`CampaignFolder.lock`).
 
 Progress: `report(event)` gets typed events: `Planned` (the runs to do), `RunStarted`,
 `RunEnded` (its `RunSummary`) and `RunProgress`. Every run feeds a lossy
@@ -22,10 +26,13 @@ import contextlib
 import multiprocessing as mp
 import os
 import queue
+import signal
+import threading
 import time
 import zlib
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, wait
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -33,7 +40,8 @@ from typing import Any
 from analysis.dataset import is_complete, read_run
 from rig.backends.base import Backend
 from rig.config import Campaign, RigSection
-from rig.loop.cycle import run_once
+from rig.loop.cycle import Stop, run_once
+from rig.loop.signals import StopSignals, catching, install
 from rig.loop.sinks import Cause, Sink
 from rig.loop.timing import loop_cpu
 from rig.manifest import CampaignFolder, PlannedRun, campaign_identity, plan_runs
@@ -41,6 +49,7 @@ from rig.recorder import Recorder
 from rig.run_progress import QUEUE_SIZE, ProgressSink, Relay, RunProgress, post_to
 from rig.stimulus.control import DriveProfile
 from rig.stimulus.excitation import Excitation, learn_profile
+from sim.schema.lifetime import end_with_parent
 from sim.schema.runfile import RunMetadata, Truth
 
 __all__ = ["CampaignEvent", "PacingError", "Planned", "Report", "RunEnded", "RunStarted",
@@ -173,10 +182,11 @@ pickle (worker processes)."""
 
 def execute_run(campaign: Campaign, folder: CampaignFolder, run: PlannedRun, *,
                 realtime: bool, sinks: SinkFactory | None = None,
-                progress: Callable[[RunProgress], None] | None = None) -> RunSummary:
+                progress: Callable[[RunProgress], None] | None = None,
+                stop: Stop | None = None) -> RunSummary:
     """One run: backend, excitation (with the level's learned profile), recorder, extra sinks,
     loop; then the control quality and the updated profile. `progress` (non-blocking) gets the
-    run's `RunProgress` a few times a second."""
+    run's `RunProgress` a few times a second; `stop` is polled every cycle (`run_once`)."""
     spec = campaign.spec
     folder.set_aside(run)
     profile_path = folder.feedforward_path(run)
@@ -199,7 +209,7 @@ def execute_run(campaign: Campaign, folder: CampaignFolder, run: PlannedRun, *,
         extra.append(ProgressSink(run.run_id, excitation, progress))
     t0 = time.monotonic()
     result = run_once(backend, excitation, recorder, limits=spec.limits, realtime=realtime,
-                      ramp_s=spec.ramp_s, sinks=extra)
+                      ramp_s=spec.ramp_s, stop=stop, sinks=extra)
     seconds = time.monotonic() - t0
     if result.status == "complete" and learning:
         data = read_run(path)
@@ -227,13 +237,57 @@ def _truth(campaign: Campaign, scenario: str) -> Truth:
 # -- worker processes (virtual time, simulated rig) ------------------------------------------------
 
 _events: Any = None
-_stop: Any = None
+_no_more: Any = None      # set: no further run starts (the campaign stops)
 _post: Callable[[RunProgress], None] | None = None
+_stop = StopSignals()     # stops this worker's run: its own signal, the campaign's, its parent's
+_busy = threading.Lock()  # held while a run goes (and writes into the folder)
+_held: Any = None         # the folder lock's descriptor, open until this process ends
+_WATCH_S = 0.1
+"""How often a worker looks for the campaign's stop and its parent's end, s."""
 
 
-def _init_worker(events: Any, stop: Any, updates: Any) -> None:
-    global _events, _stop, _post
-    _events, _stop, _post = events, stop, post_to(updates)
+class _HeldLock:
+    """The folder lock's descriptor (`CampaignFolder.lock`), sent to a worker process as it
+    starts: a copy of the descriptor, so that the folder stays locked until the last process of
+    the campaign has ended, also when the campaign's process is killed before its workers."""
+
+    def __init__(self, fd: int) -> None:
+        self.fd = fd
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        from multiprocessing.reduction import DupFd  # only while a process is being spawned
+
+        return _received_lock, (DupFd(self.fd),)
+
+
+def _received_lock(dup: Any) -> _HeldLock:
+    return _HeldLock(dup.detach())
+
+
+def _init_worker(events: Any, no_more: Any, signum: Any, updates: Any, parent: int,
+                 held: _HeldLock) -> None:
+    """Worker: the queues, the stop signals caught (`_stop`), SIGTERM when the campaign's process
+    ends (however it ends) and the thread that watches both."""
+    global _events, _no_more, _post, _held
+    _events, _no_more, _post, _held = events, no_more, post_to(updates), held
+    install(_stop.set)
+    end_with_parent(parent)
+    threading.Thread(target=_watch, args=(signum, parent), name="rig-worker-watch",
+                     daemon=True).start()
+
+
+def _watch(signum: Any, parent: int) -> None:
+    """Worker: stop the run when the campaign stops (`signum` set: its signal), and end this
+    process once its parent has ended (PR_SET_PDEATHSIG's SIGTERM has stopped the run: it ends
+    in order, then nothing is left to wait for)."""
+    while True:
+        time.sleep(_WATCH_S)
+        if signum.value:
+            _stop.set(signum.value)
+        if os.getppid() != parent:
+            _stop.set(signal.SIGTERM)
+            with _busy:
+                os._exit(128 + signal.SIGTERM)
 
 
 def _run_group(session: _Session, runs: list[PlannedRun]) -> int:
@@ -245,23 +299,29 @@ def _run_group(session: _Session, runs: list[PlannedRun]) -> int:
     campaign, folder, sinks = session.campaign, session.folder, session.sinks
     ended = 0
     for run in runs:
-        if _stop.is_set():
-            return ended
-        _events.put(RunStarted(run.run_id))
-        summary = execute_run(campaign, folder, run, realtime=False, sinks=sinks, progress=_post)
-        _events.put(RunEnded(summary))
+        with _busy:
+            if _stop.is_set() or _no_more.is_set():
+                return ended
+            _events.put(RunStarted(run.run_id))
+            summary = execute_run(campaign, folder, run, realtime=False, sinks=sinks,
+                                  progress=_post, stop=_stop)
+            _events.put(RunEnded(summary))
         ended += 1
         if summary.cause is not Cause.COMPLETE:
-            if summary.cause is Cause.INTERRUPTED:
-                _stop.set()
+            if summary.cause in SIGNALLED:
+                _no_more.set()   # this worker was signalled alone: the campaign stops too
             return ended
     return ended
 
 
+SIGNALLED = frozenset({Cause.INTERRUPTED, Cause.TERMINATED})
+"""The causes of a run stopped by a signal: the campaign stops."""
+
+
 def run_campaign(campaign: Campaign, *, out: Path | None, selection: Selection, resume: bool,
                  realtime: bool | None, confirm: Callable[[str], bool], report: Report,
-                 workers: int | None = None, sinks: SinkFactory | None = None
-                 ) -> list[RunSummary]:
+                 workers: int | None = None, sinks: SinkFactory | None = None,
+                 stop: StopSignals | None = None) -> list[RunSummary]:
     """Run the selected part of `campaign` into its folder; returns one summary per finished run.
 
     `confirm(instruction)` asks the operator to set a scenario up (real hardware only; False stops);
@@ -269,16 +329,24 @@ def run_campaign(campaign: Campaign, *, out: Path | None, selection: Selection, 
     `RunProgress` a few times a second per running run on another one (so it must be
     thread-safe). `sinks` adds lossy sinks to every
     run (the live view). `realtime`: see `paced` (None: the backend's default).
+
+    Called from the main thread, it catches the stop signals into `stop` (new if None): every
+    running run stops in order and no other starts (the summaries then fall short of the plan;
+    `stop.signum` says which signal came). The folder is locked for the campaign
+    (`CampaignFolder.lock`: FolderError if another writer holds it).
     """
     from rig.backends.emulated import emulated_link
 
     pace = paced(campaign, realtime)  # before anything starts
     if pace:
         loop_cpu()  # RIG_LOOP_CPU checked here, not at the first run
-    with emulated_link(campaign):  # rig.emulator: checked, the veth pair up, removed at the end
+    stop = stop or StopSignals()
+    # rig.emulator: checked, the veth pair up, removed at the end
+    with catching(stop.set), emulated_link(campaign), contextlib.ExitStack() as held:
         root = out or campaign.output
         folder = CampaignFolder(root, campaign_identity(campaign.spec.name, campaign.text),
                                 is_complete)
+        lock = held.enter_context(folder.lock())
         plan = plan_runs([s.name for s in campaign.spec.scenarios], campaign.spec.levels_n,
                          max(campaign.spec.repetitions, selection.repetitions or 0))
         todo = [r for r in folder.prepare(plan, campaign.resolved_yaml(), resume=resume)
@@ -287,11 +355,11 @@ def run_campaign(campaign: Campaign, *, out: Path | None, selection: Selection, 
         session = _Session(campaign, folder, pace, sinks)
         n = workers or os.cpu_count() or 1
         if campaign.spec.rig.backend == "sim" and not pace and n > 1 and len(todo) > 1:
-            summaries = _run_parallel(session, todo, report, n)
+            summaries = _run_parallel(session, todo, report, n, stop, lock)
         else:
             updates: queue.Queue[RunProgress] = queue.Queue(QUEUE_SIZE)
             with contextlib.closing(Relay(updates, report)):
-                summaries = _run_serial(session, todo, confirm, report, post_to(updates))
+                summaries = _run_serial(session, todo, confirm, report, post_to(updates), stop)
         folder.write_manifest(plan)
         return summaries
 
@@ -308,50 +376,69 @@ class _Session:
 
 
 def _run_serial(session: _Session, todo: list[PlannedRun], confirm: Callable[[str], bool],
-                report: Report, progress: Callable[[RunProgress], None]) -> list[RunSummary]:
+                report: Report, progress: Callable[[RunProgress], None], stop: StopSignals
+                ) -> list[RunSummary]:
     campaign, folder = session.campaign, session.folder
     summaries: list[RunSummary] = []
     scenario = None
     # no operator to ask and no structure to let settle: simulated, or emulated per run
     unattended = campaign.spec.rig.backend == "sim" or campaign.spec.rig.emulator is not None
     for run in todo:
-        if run.scenario != scenario and not unattended:
+        if run.scenario != scenario and not unattended and not stop.is_set():
             spec = next(s for s in campaign.spec.scenarios if s.name == run.scenario)
-            if not confirm(spec.instruction or f"Set the structure up for '{run.scenario}'."):
+            if not _ready(confirm, spec.instruction
+                          or f"Set the structure up for '{run.scenario}'.", stop):
                 break
-        if summaries and not unattended:
+        if summaries and not unattended and not stop.is_set():
             time.sleep(campaign.spec.settle_s)   # the structure comes to rest between runs
+        if stop.is_set():
+            break
         scenario = run.scenario
         report(RunStarted(run.run_id))
         summary = execute_run(campaign, folder, run, realtime=session.realtime,
-                              sinks=session.sinks, progress=progress)
+                              sinks=session.sinks, progress=progress, stop=stop)
         summaries.append(summary)
         report(RunEnded(summary))
-        if summary.cause is Cause.INTERRUPTED:
-            break
     return summaries
 
 
-def _run_parallel(session: _Session, todo: list[PlannedRun], report: Report, workers: int
-                  ) -> list[RunSummary]:
+def _ready(confirm: Callable[[str], bool], instruction: str, stop: StopSignals) -> bool:
+    """The operator's answer to `instruction`; a stop signal while asked is recorded in `stop`
+    and answers False at once (no run goes, so nothing is to ramp down)."""
+    def interrupt(signum: int) -> None:
+        stop.set(signum)
+        raise KeyboardInterrupt
+
+    try:
+        with catching(interrupt):
+            return confirm(instruction)
+    except BaseException:   # KeyboardInterrupt, or what the prompt made of it
+        if stop.is_set():
+            return False
+        raise
+
+
+def _run_parallel(session: _Session, todo: list[PlannedRun], report: Report, workers: int,
+                  stop: StopSignals, lock: int) -> list[RunSummary]:
+    """The groups of `todo` on worker processes; a stop signal is passed on to their runs."""
     groups: dict[tuple[str, int], list[PlannedRun]] = {}
     for run in todo:
         groups.setdefault((run.scenario, run.level_index), []).append(run)
     ctx = mp.get_context("spawn")
-    events, stop, updates = ctx.Queue(), ctx.Event(), ctx.Queue(QUEUE_SIZE)
+    events, no_more, updates = ctx.Queue(), ctx.Event(), ctx.Queue(QUEUE_SIZE)
+    signum = ctx.RawValue("i", 0)   # the campaign's stop signal, for the workers' runs
     summaries: list[RunSummary] = []
     with contextlib.closing(Relay(updates, report)), ProcessPoolExecutor(
             min(workers, len(groups)), mp_context=ctx, initializer=_init_worker,
-            initargs=(events, stop, updates)) as pool:
+            initargs=(events, no_more, signum, updates, os.getpid(), _HeldLock(lock))) as pool:
         futures = [pool.submit(_run_group, session, runs) for runs in groups.values()]
         pending = set(futures)
-        try:
-            while pending:
-                _drain(events, report, summaries, timeout=0.2)
-                pending = {f for f in pending if not f.done()}
-        except KeyboardInterrupt:
-            stop.set()   # workers got SIGINT too: their runs ramp down; no new run starts
-            wait(futures)
+        while pending:
+            _drain(events, report, summaries, timeout=0.2)
+            if stop.is_set() and not signum.value:
+                signum.value = stop.signum   # the workers' runs ramp down; no new run starts
+                no_more.set()
+            pending = {f for f in pending if not f.done()}
         # every run's end, also those still in the queue's pipe when their worker finished
         want = sum(f.result() for f in futures if f.exception() is None)
         deadline = time.monotonic() + _DRAIN_S
@@ -360,7 +447,9 @@ def _run_parallel(session: _Session, todo: list[PlannedRun], report: Report, wor
         _drain(events, report, summaries, timeout=0.0)
         for f in futures:
             exc = f.exception()
-            if exc is not None and not (stop.is_set() and isinstance(exc, KeyboardInterrupt)):
+            # a worker that a stop signal (Ctrl-C to the terminal's group) reached as it started
+            stopped = stop.is_set() and isinstance(exc, KeyboardInterrupt | BrokenProcessPool)
+            if exc is not None and not stopped:
                 raise exc   # a worker's failure is the campaign's
     return summaries
 

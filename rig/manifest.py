@@ -9,6 +9,7 @@ Layout (also in docs/campaign-files.md, "The campaign folder")::
       runs/<scenario>/L<i>-<Q0>N/rep<r>.h5    one HDF5 file per run
       feedforward/<scenario>/L<i>-<Q0>N.json  drive profiles learned per level
       aside/                     files of interrupted runs, moved before a rerun (never deleted)
+      acquire.lock               the writer lock (`CampaignFolder.lock`): one `rig acquire` at once
 
 The run files are the truth: a run counts as complete only if its file says so. The manifest is an
 index written atomically (temporary file + rename) after every run, so a killed campaign leaves it
@@ -17,11 +18,14 @@ either old or new, never torn.
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import json
 import os
+import socket
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -29,6 +33,7 @@ __all__ = ["CampaignFolder", "FolderError", "PlannedRun", "check_plan_folder", "
 
 MANIFEST = "manifest.json"
 PLAN = "plan.json"   # analysis.planned.PLAN_FILE: a folder holding only it takes its campaign
+LOCK = "acquire.lock"
 MANIFEST_VERSION = 1
 
 
@@ -79,6 +84,33 @@ class CampaignFolder:
         self.root = Path(root)
         self.identity = identity
         self._is_complete = is_complete
+
+    @contextlib.contextmanager
+    def lock(self) -> Iterator[int]:
+        """Hold the folder's writer lock for the block; yields the lock file's descriptor (a
+        worker process that holds a copy of it keeps the folder locked until it ends).
+
+        An OS lock (`flock` on `acquire.lock`, made with the folder if need be): the kernel frees
+        it when the last process holding it ends, however it ends. The file says who holds it
+        (PID, host, start time); it stays after the writer ends. Readers (`rig analyze`) take no
+        lock. A folder locked by another writer raises FolderError naming that writer."""
+        self.root.mkdir(parents=True, exist_ok=True)
+        path = self.root / LOCK
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise FolderError(f"{self.root}: in use by another rig acquire "
+                                  f"({_holder(fd)}); wait for it to end, or stop it (Ctrl-C, "
+                                  "SIGTERM) and continue with --resume") from None
+            os.ftruncate(fd, 0)
+            os.write(fd, json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
+                                     "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ",
+                                                                  time.gmtime())}).encode())
+            yield fd
+        finally:
+            os.close(fd)
 
     def run_path(self, run: PlannedRun) -> Path:
         """Where the run's HDF5 file goes."""
@@ -148,6 +180,15 @@ class CampaignFolder:
         os.replace(tmp, self.root / MANIFEST)
 
 
+def _holder(fd: int) -> str:
+    """`PID 1234 on host, since 2025-01-31T12:00:00Z`: who holds the lock, as its file says."""
+    try:
+        who = json.loads(os.pread(fd, 4096, 0))
+        return f"PID {who['pid']} on {who['host']}, since {who['started_utc']}"
+    except (OSError, ValueError, KeyError, TypeError):
+        return "PID unknown: the lock file is being written"
+
+
 def check_plan_folder(root: Path, name: str) -> None:
     """Refuse a folder without a manifest for campaign `name` unless it is empty or holds only a
     plan (`PLAN`) of that campaign; a folder with a manifest of another campaign is refused."""
@@ -162,7 +203,7 @@ def check_plan_folder(root: Path, name: str) -> None:
             raise FolderError(f"{root}: holds campaign {owner!r}, this one is {name!r}; "
                               "choose another folder")
         return
-    if root.exists() and any(p.name != PLAN for p in root.iterdir()):
+    if root.exists() and any(p.name not in (PLAN, LOCK) for p in root.iterdir()):
         raise FolderError(f"{root}: not empty and not a campaign folder; choose another --out")
     if plan.exists():
         try:

@@ -1,7 +1,9 @@
 """`rig acquire CAMPAIGN.yaml`: run a campaign, with a progress line and a summary table.
 
-Exit codes: 0 every run complete, 1 an unexpected failure, 2 bad input (nothing started),
-3 at least one run aborted (its file is readable and says why), 130 stopped by Ctrl-C.
+Exit codes: 0 every run complete, 1 an unexpected failure, 2 bad input (nothing started, also a
+folder that another `rig acquire` is writing), 3 at least one run aborted or not done (its file is
+readable and says why), 130 stopped by Ctrl-C (SIGINT), 143 by SIGTERM, 129 by SIGHUP: the runs
+in progress ramped down and say so in their files, the summary is printed, `--resume` continues.
 """
 
 from __future__ import annotations
@@ -21,13 +23,14 @@ from rig.cli.common import MultiValueCommand, input_errors
 
 if TYPE_CHECKING:
     from rig.campaign import CampaignEvent, RunSummary
+    from rig.loop.signals import StopSignals
     from rig.manifest import PlannedRun
     from rig.run_progress import RunProgress
 
 __all__ = ["acquire"]
 
 EXIT_ABORTED = 3
-EXIT_INTERRUPTED = 130
+EXIT_INTERRUPTED = 130   # 128 + SIGINT; SIGTERM and SIGHUP: 128 + theirs (rig.loop.signals)
 
 
 class Progress:
@@ -176,6 +179,9 @@ def acquire(
     from rig.campaign import Selection, run_campaign
     from rig.config import load_campaign
     from rig.live.hub import HubOptions, can_spawn_viewer, live_factory
+    from rig.loop.signals import StopSignals
+
+    stop = StopSignals()
 
     with input_errors():
         campaign = load_campaign(campaign_file)
@@ -188,23 +194,39 @@ def acquire(
             with live_factory(live, campaign.spec.name, campaign.spec.chirp.total_s) as sinks:
                 summaries = run_campaign(campaign, out=out, selection=selection, resume=resume,
                                          realtime=realtime, confirm=_confirm(yes),
-                                         report=progress, workers=workers, sinks=sinks)
-        except KeyboardInterrupt:
+                                         report=progress, workers=workers, sinks=sinks,
+                                         stop=stop)
+        except KeyboardInterrupt:   # before the campaign caught the signals, or after
             progress.close()
-            typer.echo("stopped by Ctrl-C; the interrupted run is recorded as aborted; "
-                       "continue with --resume", err=True)
+            typer.echo("stopped by Ctrl-C; continue with --resume", err=True)
             raise typer.Exit(EXIT_INTERRUPTED) from None
         progress.close()
     _summary_table(summaries)
     folder = out or campaign.output
     typer.echo(f"campaign folder: {folder}")
-    from rig.loop.sinks import Cause
+    code = _exit_code(summaries, progress.total, stop)
+    if code:
+        import signal
 
-    causes = {s.cause for s in summaries}
-    if Cause.INTERRUPTED in causes:
-        raise typer.Exit(EXIT_INTERRUPTED)
-    if causes - {Cause.COMPLETE}:
-        raise typer.Exit(EXIT_ABORTED)
+        by = f" (stopped by {signal.Signals(stop.signum).name})" if stop.is_set() else ""
+        done = sum(s.status == "complete" for s in summaries)
+        typer.echo(f"{progress.total - done} of {progress.total} run(s) not complete{by}; "
+                   "continue with the same command and --resume", err=True)
+        raise typer.Exit(code)
+
+
+def _exit_code(summaries: list[RunSummary], planned: int, stop: StopSignals) -> int:
+    """0 if every planned run is complete; 128 + the stop signal's number if one stopped the
+    campaign (or one of its runs alone); else 3."""
+    from rig.loop.signals import SIGNAL_OF_CAUSE
+
+    if stop.is_set():
+        return stop.exit_code
+    signalled = [SIGNAL_OF_CAUSE[s.cause] for s in summaries if s.cause in SIGNAL_OF_CAUSE]
+    if signalled:
+        return 128 + signalled[0]
+    complete = sum(s.status == "complete" for s in summaries)
+    return 0 if complete == planned else EXIT_ABORTED
 
 
 def _summary_table(summaries: list[RunSummary]) -> None:

@@ -17,10 +17,11 @@ keep their last values; `RunResult.ramp_start_cycle` is the first row of the ram
 
 `run_once(backend, stimulus, recorder, limits=..., realtime=..., ramp_s=...)` runs one run: it
 opens the backend, begins the sinks (the recorder writes its start record), runs the loop on its own
-thread and the sinks on theirs, turns Ctrl-C (SIGINT, when called from the main thread) into a stop
-request, and after the loop ends drains and ends every sink. Every exit - the stimulus done, a
-limit, `stop` set, Ctrl-C, a backend fault, a sink failure (a full disk), the ring running full in
-real time - ends in the same way and is reported in `RunResult.status`/`reason` and in the run file.
+thread and the sinks on theirs, turns Ctrl-C, SIGTERM and SIGHUP (when called from the main thread,
+`rig.loop.signals`) into a stop request, and after the loop ends drains and ends every sink. Every
+exit - the stimulus done, a limit, `stop` set, a stop signal, a backend fault, a sink failure (a
+full disk), the ring running full in real time - ends in the same way and is reported in
+`RunResult.status`/`reason` and in the run file.
 Only failures before the first cycle (the backend does not open, a sink cannot begin) raise.
 """
 
@@ -28,10 +29,9 @@ from __future__ import annotations
 
 import contextlib
 import math
-import signal
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import replace
 from typing import Protocol, runtime_checkable
 
@@ -39,6 +39,7 @@ from rig.backends.base import Backend, CountsBus
 from rig.loop.channels import CHANNELS, COLUMN
 from rig.loop.limits import Limits
 from rig.loop.ring import RingBuffer
+from rig.loop.signals import StopSignals, catching, stop_reason
 from rig.loop.sinks import Cause, RunResult, Sink, SinkThread, StartRecord, describe_error
 from rig.loop.timing import (
     LOOP_PRIORITY,
@@ -51,7 +52,7 @@ from rig.loop.timing import (
     realtime_thread,
 )
 
-__all__ = ["LoopError", "ReportsControlQuality", "RunResult", "StartRecord", "Stimulus",
+__all__ = ["LoopError", "ReportsControlQuality", "RunResult", "StartRecord", "Stimulus", "Stop",
            "run_once"]
 
 LOOP_COLUMNS = ("time_s", "drive_v", "force_n", "displacement_m", "chirp_freq_hz",
@@ -91,6 +92,20 @@ class ReportsControlQuality(Protocol):
     def control_quality_db(self) -> tuple[float, float]:
         """(max |deviation|, RMS deviation) of the force amplitude from target over the band, dB."""
         ...
+
+
+class Stop(Protocol):
+    """A stop from outside the run, polled every cycle: a `threading.Event` (reason `stop
+    requested`, cause `stopped`) or a `rig.loop.signals.StopSignals` (its signal's reason)."""
+
+    def is_set(self) -> bool:
+        """Whether the run is to stop."""
+        ...
+
+
+def _stop_reason(stop: Stop) -> tuple[str, Cause]:
+    """The reason and cause of a run stopped by `stop`."""
+    return stop.reason if isinstance(stop, StopSignals) else ("stop requested", Cause.STOPPED)
 
 
 class _StopRequest:
@@ -137,7 +152,7 @@ class _Loop:
     """The loop thread's state and counts; `run()` is the thread."""
 
     def __init__(self, backend: Backend, stimulus: Stimulus, ring: RingBuffer,
-                 pacer: Pacer | VirtualPacer, request: _StopRequest, stop: threading.Event | None,
+                 pacer: Pacer | VirtualPacer, request: _StopRequest, stop: Stop | None,
                  *, limits: Limits, period_s: float, ramp_s: float, realtime: bool) -> None:
         self.backend, self.stimulus, self.ring, self.pacer = backend, stimulus, ring, pacer
         self.request, self.stop, self.limits = request, stop, limits
@@ -219,7 +234,7 @@ class _Loop:
             elif near_full():
                 self._ring_full()
             elif stop is not None and stop.is_set():
-                request.abort("stop requested", Cause.STOPPED)
+                request.abort(*_stop_reason(stop))
             elif request.reason is None and stim.done:
                 request.finish()
             if request.reason is None:
@@ -263,7 +278,7 @@ class _Loop:
             return
         while ring.near_full() and self.request.reason is None:
             if self.stop is not None and self.stop.is_set():
-                self.request.abort("stop requested", Cause.STOPPED)
+                self.request.abort(*_stop_reason(self.stop))
                 return
             ring.call_readers()
             time.sleep(0.0005)
@@ -274,7 +289,7 @@ class _Loop:
 
 
 def run_once(backend: Backend, stimulus: Stimulus, recorder: Sink | None, *, limits: Limits,
-             realtime: bool, ramp_s: float, stop: threading.Event | None = None,
+             realtime: bool, ramp_s: float, stop: Stop | None = None,
              sinks: Sequence[Sink] = ()) -> RunResult:
     """One run (see the module docstring); `recorder` and `sinks` are fed from the ring."""
     if not (math.isfinite(ramp_s) and ramp_s >= 0):
@@ -301,7 +316,7 @@ def run_once(backend: Backend, stimulus: Stimulus, recorder: Sink | None, *, lim
                           realtime=realtime, loop_cpu=cpu)
                for s in all_sinks]
     loop_thread = threading.Thread(target=loop.run, name="rig-loop", daemon=True)
-    with frozen_gc(), _sigint_stops(request):
+    with frozen_gc(), _signals_stop(request, stop):
         for t in threads:
             t.start()
         loop_thread.start()
@@ -331,20 +346,15 @@ def _begin_sinks(sinks: list[Sink], start: StartRecord, backend: Backend) -> Non
         raise
 
 
-@contextlib.contextmanager
-def _sigint_stops(request: _StopRequest) -> Iterator[None]:
-    """While the run goes, Ctrl-C (SIGINT) requests a stop instead of raising KeyboardInterrupt
-    wherever the main thread happens to be; elsewhere than in the main thread, nothing changes."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT,
-                             lambda signum, frame: request.abort("interrupted (Ctrl-C)",
-                                                                Cause.INTERRUPTED))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
+def _signals_stop(request: _StopRequest, stop: Stop | None
+                  ) -> contextlib.AbstractContextManager[None]:
+    """While the run goes, a stop signal (Ctrl-C, SIGTERM, SIGHUP: `rig.loop.signals`) requests
+    a stop instead of raising KeyboardInterrupt or ending the process wherever the main thread
+    happens to be; elsewhere than in the main thread, nothing changes. A `StopSignals` given as
+    `stop` belongs to a caller that catches the signals itself (a campaign): the loop polls it."""
+    if isinstance(stop, StopSignals):
+        return contextlib.nullcontext()
+    return catching(lambda signum: request.abort(*stop_reason(signum)))
 
 
 def _result(loop: _Loop, request: _StopRequest, ring: RingBuffer,

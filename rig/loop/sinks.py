@@ -55,7 +55,8 @@ class Cause(enum.Enum):
     """Why a run ended (`RunResult.cause`, the stop record's `cause`)."""
 
     COMPLETE = "complete"        # the stimulus is done
-    INTERRUPTED = "interrupted"  # Ctrl-C (SIGINT) or another stop signal
+    INTERRUPTED = "interrupted"  # Ctrl-C (SIGINT)
+    TERMINATED = "terminated"    # SIGTERM or SIGHUP (rig.loop.signals)
     STOPPED = "stopped"          # the caller's stop event (the campaign stops its workers)
     LIMIT = "limit"              # a force, displacement, drive or slew limit
     BACKEND = "backend"          # the rig failed: a fault, too many bad cycles in a row

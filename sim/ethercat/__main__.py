@@ -17,7 +17,6 @@ bad input.
 from __future__ import annotations
 
 import argparse
-import ctypes
 import os
 import signal
 import sys
@@ -37,8 +36,7 @@ from sim.ethercat.server import Events, serve
 from sim.ethercat.terminals import CATALOGUE, Terminal, TerminalError, terminal_for
 from sim.schema.bus import BusConfig, load_bus
 from sim.schema.configfile import ConfigError
-
-_PR_SET_PDEATHSIG = 1
+from sim.schema.lifetime import end_with_parent
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -88,16 +86,6 @@ def _plant(args: argparse.Namespace, config: BusConfig) -> SteppedPlant:
     return plant
 
 
-def _stop_with_parent(pid: int) -> None:
-    """SIGTERM to this process when its parent ends; `pid` must be that parent (still alive)."""
-    libc = ctypes.CDLL(None, use_errno=True)
-    if libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM) != 0:
-        raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
-    if os.getppid() != pid:
-        raise ValueError(f"expected the parent process, found parent {os.getppid()} (process "
-                         f"{pid} has ended or is not the parent)")
-
-
 def main(argv: list[str] | None = None) -> int:
     """Run the emulator until SIGTERM/SIGINT; return the exit code."""
     args = _parser().parse_args(argv)
@@ -129,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(sig, lambda *_: stop.append(True))
     if args.parent is not None:
         try:
-            _stop_with_parent(args.parent)
+            end_with_parent(args.parent)
         except (OSError, ValueError) as exc:
             print(f"error: --parent {args.parent}: {exc}", file=sys.stderr)
             return 2

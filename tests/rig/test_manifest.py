@@ -1,6 +1,7 @@
 """The campaign folder: run placement, resume rules, refusal of foreign folders, nothing lost."""
 
 import json
+import os
 from pathlib import Path
 
 import pytest
@@ -84,3 +85,16 @@ def test_a_folder_with_another_or_a_garbled_plan_is_refused(tmp_path: Path, cont
     (tmp_path / "out/plan.json").write_text(content)
     with pytest.raises(FolderError, match=match):
         _folder(tmp_path).prepare(plan_runs(["safe"], [1.0], 1), "a: 1\n", resume=False)
+
+
+def test_a_locked_folder_refuses_a_second_writer_and_is_free_after(tmp_path: Path) -> None:
+    folder = _folder(tmp_path)
+    plan = plan_runs(["safe"], [1.0], 1)
+    with folder.lock():
+        with pytest.raises(FolderError, match=rf"out: in use by another rig acquire \(PID "
+                                              rf"{os.getpid()} on .*, since 20\d\d-"):
+            with _folder(tmp_path).lock():
+                pass
+        assert folder.prepare(plan, "a: 1\n", resume=False) == plan  # its lock file is no run
+    with _folder(tmp_path).lock():    # freed at the end of the block
+        pass
