@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -16,6 +17,8 @@ from pathlib import Path
 import pytest
 
 from analysis.dataset import RunFileError, read_run, read_status
+from rig.campaign import _ready
+from rig.loop.signals import StopSignals
 
 _WAIT_S = 120.0   # for a start-up or a run's end on a loaded machine: generous, never reached
 
@@ -124,9 +127,17 @@ def test_sigkill_of_the_campaign_process_ends_its_workers(tmp_path: Path, four_g
     files = _running(proc, out, 2)
     kids = _children(proc.pid)
     reaped.extend(kids)
-    assert len(kids) >= 2
+    workers = [pid for pid in kids if b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()]
+    assert len(workers) == 2
+    os.kill(workers[0], signal.SIGSTOP)   # a worker that cannot end yet keeps the folder locked
     proc.kill()
     proc.wait(timeout=_WAIT_S)   # not its pipes' end: a surviving worker holds them open
+    second = subprocess.run([sys.executable, "-m", "rig", "acquire", str(four_groups), "--out",
+                             str(out), "--yes", "--no-view", "--resume"],
+                            capture_output=True, text=True, timeout=_WAIT_S)
+    assert second.returncode == 2 and f"in use by another rig acquire (PID {proc.pid} " in \
+        second.stderr, second.stderr
+    os.kill(workers[0], signal.SIGCONT)
     deadline = time.monotonic() + 60.0
     while not all(_ended(pid) for pid in kids) and time.monotonic() < deadline:
         time.sleep(0.1)
@@ -155,3 +166,18 @@ def test_a_second_writer_is_refused_and_readers_still_read(tmp_path: Path, four_
     _, stderr = first.communicate(timeout=_WAIT_S)
     assert first.returncode == 130, stderr
     assert read_status(live) == "aborted: interrupted (Ctrl-C)"
+
+
+def test_a_stop_signal_while_the_operator_is_asked_answers_no_at_once() -> None:
+    # real hardware asks before each scenario; a signal then must not wait for the answer
+    assert threading.current_thread() is threading.main_thread()   # signals reach this thread
+    before = signal.getsignal(signal.SIGTERM)
+
+    def confirm(instruction: str) -> bool:
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(_WAIT_S)   # the operator is thinking
+        return True
+
+    stop = StopSignals()
+    assert _ready(confirm, "Set the structure up.", stop) is False
+    assert stop.signum == signal.SIGTERM and signal.getsignal(signal.SIGTERM) is before
