@@ -342,11 +342,11 @@ def run_campaign(campaign: Campaign, *, out: Path | None, selection: Selection, 
         loop_cpu()  # RIG_LOOP_CPU checked here, not at the first run
     stop = stop or StopSignals()
     # rig.emulator: checked, the veth pair up, removed at the end
-    with catching(stop.set), emulated_link(campaign), contextlib.ExitStack() as held:
+    with catching(stop.set), emulated_link(campaign), contextlib.ExitStack() as stack:
         root = out or campaign.output
         folder = CampaignFolder(root, campaign_identity(campaign.spec.name, campaign.text),
                                 is_complete)
-        lock = held.enter_context(folder.lock())
+        lock = stack.enter_context(folder.lock())
         plan = plan_runs([s.name for s in campaign.spec.scenarios], campaign.spec.levels_n,
                          max(campaign.spec.repetitions, selection.repetitions or 0))
         todo = [r for r in folder.prepare(plan, campaign.resolved_yaml(), resume=resume)

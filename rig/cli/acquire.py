@@ -113,8 +113,11 @@ class Progress:
         return " | ".join(parts)
 
     def _write(self, text: str) -> None:
-        self.stream.write(text)
-        self.stream.flush()
+        try:
+            self.stream.write(text)
+            self.stream.flush()
+        except OSError:   # the terminal is gone (SIGHUP): the rest of the lines are lost
+            self.stream = _gone()
 
     def close(self) -> None:
         with self._lock:
@@ -201,18 +204,28 @@ def acquire(
             typer.echo("stopped by Ctrl-C; continue with --resume", err=True)
             raise typer.Exit(EXIT_INTERRUPTED) from None
         progress.close()
-    _summary_table(summaries)
-    folder = out or campaign.output
-    typer.echo(f"campaign folder: {folder}")
     code = _exit_code(summaries, progress.total, stop)
-    if code:
-        import signal
+    try:
+        _summary_table(summaries)
+        typer.echo(f"campaign folder: {out or campaign.output}")
+        if code:
+            import signal
 
-        by = f" (stopped by {signal.Signals(stop.signum).name})" if stop.is_set() else ""
-        done = sum(s.status == "complete" for s in summaries)
-        typer.echo(f"{progress.total - done} of {progress.total} run(s) not complete{by}; "
-                   "continue with the same command and --resume", err=True)
+            by = f" (stopped by {signal.Signals(stop.signum).name})" if stop.is_set() else ""
+            done = sum(s.status == "complete" for s in summaries)
+            typer.echo(f"{progress.total - done} of {progress.total} run(s) not complete{by}; "
+                       "continue with the same command and --resume", err=True)
+    except OSError:   # the terminal is gone (SIGHUP): the text is lost, not the exit code
+        sys.stdout = sys.stderr = _gone()
+    if code:
         raise typer.Exit(code)
+
+
+def _gone() -> TextIO:
+    """Where output goes once the terminal is gone (a write failed: EIO after a hang-up)."""
+    import os
+
+    return open(os.devnull, "w", encoding="utf-8")   # open until the process ends
 
 
 def _exit_code(summaries: list[RunSummary], planned: int, stop: StopSignals) -> int:

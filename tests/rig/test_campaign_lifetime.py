@@ -4,11 +4,14 @@ Each test starts `rig acquire` on a small simulated campaign and acts once a run
 file exists and says it is running), never after a guessed sleep.
 """
 
+import contextlib
 import fcntl
 import os
+import select
 import signal
 import subprocess
 import sys
+import termios
 import threading
 import time
 from collections.abc import Iterator
@@ -102,6 +105,7 @@ def _assert_stopped(files: list[Path], cause: str, out: Path) -> None:
 @pytest.mark.parametrize("signum, code, args, cause", [
     (signal.SIGTERM, 143, ("--realtime",), "terminated"),       # paced, in this process
     (signal.SIGHUP, 129, ("--workers", "1"), "terminated"),     # virtual time, in this process
+                                                                # (a terminal's end: below)
     (signal.SIGINT, 130, ("--workers", "2"), "interrupted"),    # `kill -INT PID`: the workers'
 ])                                                              # runs stop too
 def test_a_stop_signal_stops_every_run_in_order(tmp_path: Path, four_groups, signum: int,
@@ -118,6 +122,37 @@ def test_a_stop_signal_stops_every_run_in_order(tmp_path: Path, four_groups, sig
     assert f"{n} run(s), 0 complete, {n} aborted" in stdout            # the summary
     assert f"8 of 8 run(s) not complete (stopped by {signal.Signals(signum).name})" in stderr
     assert "--resume" in stderr and "Traceback" not in stderr
+
+
+def test_the_end_of_its_terminal_stops_the_campaign_in_order(tmp_path: Path,
+                                                             four_groups) -> None:
+    # the terminal closes: SIGHUP, and every later write to it fails (EIO)
+    out = tmp_path / "out"
+    master, slave = os.openpty()
+    proc = subprocess.Popen([sys.executable, "-m", "rig", "acquire", str(four_groups), "--out",
+                             str(out), "--yes", "--no-view", "--workers", "2"],
+                            stdin=slave, stdout=slave, stderr=slave, start_new_session=True,
+                            preexec_fn=lambda: fcntl.ioctl(0, termios.TIOCSCTTY, 0))
+    os.close(slave)
+    shown = bytearray()
+    reading = threading.Event()
+    reading.set()
+
+    def read() -> None:   # what the terminal shows, so that no write of it waits
+        while reading.is_set():
+            if select.select([master], [], [], 0.05)[0]:
+                with contextlib.suppress(OSError):
+                    shown.extend(os.read(master, 65536))
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    files = _running(proc, out, 2)
+    reading.clear()
+    reader.join()
+    os.close(master)   # the terminal's end
+    assert proc.wait(timeout=_WAIT_S) == 129, shown.decode(errors="replace")
+    _assert_stopped(files, "terminated", out)
+    assert all(read_run(f).reason == "terminated (SIGHUP)" for f in files)
 
 
 def test_sigkill_of_the_campaign_process_ends_its_workers(tmp_path: Path, four_groups,
