@@ -23,7 +23,7 @@ from analysis.defaults import DEFAULT_BAND_HZ, DEFAULT_CONFIDENCE, DEFAULT_RESOL
 from rig.loop.limits import Limits
 from rig.stimulus.control import ControlConfig
 from rig.stimulus.excitation import ChirpConfig
-from sim.schema.configfile import ConfigError, KeyProblems, StrictModel, load_model
+from sim.schema.configfile import ConfigError, KeyProblems, StrictModel, parse_model, read_text
 
 __all__ = ["Campaign", "CampaignFile", "load_campaign"]
 
@@ -172,11 +172,12 @@ def _rig_paths(rig: dict) -> list[tuple[dict, str, str]]:
 def load_campaign(path: str | Path) -> Campaign:
     """Load and validate a campaign file; `ConfigError` names file, line, key and value."""
     path = Path(path)
-    spec = load_model(path, CampaignFile)
+    text = read_text(path)
+    spec = parse_model(text, CampaignFile, source=str(path))
     for section, key, dotted in _rig_paths(spec.rig.model_dump()):
         value = section[key]
         full = Path(value) if Path(value).is_absolute() else path.parent / value
         if not full.is_file():
             raise ConfigError(str(path), [f"{path}: {dotted}: no such file {full} "
                                           f"(got {value!r})"])
-    return Campaign(path, spec, path.read_text(encoding="utf-8"))
+    return Campaign(path, spec, text)
