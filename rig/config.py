@@ -21,6 +21,7 @@ from pydantic import Field, model_validator
 
 from analysis.defaults import DEFAULT_BAND_HZ, DEFAULT_CONFIDENCE, DEFAULT_RESOLUTION_HZ
 from rig.loop.limits import Limits
+from rig.manifest import RESERVED
 from rig.stimulus.control import ControlConfig
 from rig.stimulus.excitation import ChirpConfig
 from sim.schema.configfile import ConfigError, KeyProblems, StrictModel, parse_model, read_text
@@ -109,6 +110,10 @@ class CampaignFile(StrictModel):
         names = [s.name for s in self.scenarios]
         problems = [(("scenarios", i, "name"), "duplicate scenario name", n)
                     for i, n in enumerate(names) if n in names[:i]]
+        problems += [(("scenarios", i, "name"), _folder_problem(n, "scenario"), n)
+                     for i, n in enumerate(names) if _folder_problem(n, "scenario")]
+        if _folder_problem(self.name, "campaign"):
+            problems.append((("name",), _folder_problem(self.name, "campaign"), self.name))
         if self.reference not in names:
             problems.append((("reference",), f"expected one of the scenarios {names}",
                              self.reference))
@@ -117,6 +122,19 @@ class CampaignFile(StrictModel):
         if problems:
             raise KeyProblems(problems)
         return self
+
+
+def _folder_problem(name: str, what: str) -> str:
+    """Why `name` cannot name the folder of a campaign (`out/<name>`) or of a scenario
+    (`runs/<name>/`, `feedforward/<name>/`): "" if it can. The pattern of the key already keeps
+    out "/", NUL and the empty name."""
+    if name in (".", ".."):
+        where = "the folder itself" if name == "." else "the parent folder"
+        return f"'{name}' is {where} in a path, not a {what}'s own folder; choose another name"
+    if what == "scenario" and name in RESERVED:
+        return (f"reserved: the campaign folder's layout uses {', '.join(sorted(RESERVED))}; "
+                "choose another name")
+    return ""
 
 
 class Campaign:

@@ -25,11 +25,19 @@ from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-__all__ = ["CampaignFolder", "FolderError", "PlannedRun", "check_plan_folder", "plan_runs"]
+from sim.schema.runfile import ASIDE, RUNS
+
+__all__ = ["ANALYSIS", "RESERVED", "CampaignFolder", "FolderError", "PlannedRun",
+           "check_plan_folder", "plan_runs"]
 
 MANIFEST = "manifest.json"
 PLAN = "plan.json"   # analysis.planned.PLAN_FILE: a folder holding only it takes its campaign
 MANIFEST_VERSION = 1
+FEEDFORWARD = "feedforward"
+ANALYSIS = "analysis"   # rig analyze's report, by default
+RESERVED = frozenset({RUNS, FEEDFORWARD, ASIDE, ANALYSIS})
+"""The folders of the layout: no scenario is named like one (a scenario is a folder below `runs/`
+and `feedforward/`, and run files below any `aside/` folder are left out as set aside)."""
 
 
 class FolderError(ValueError):
@@ -82,11 +90,11 @@ class CampaignFolder:
 
     def run_path(self, run: PlannedRun) -> Path:
         """Where the run's HDF5 file goes."""
-        return self.root / "runs" / run.scenario / run.level_key / f"rep{run.repetition:02d}.h5"
+        return self.root / RUNS / run.scenario / run.level_key / f"rep{run.repetition:02d}.h5"
 
     def feedforward_path(self, run: PlannedRun) -> Path:
         """Where the drive profile learned for the run's scenario and level is kept."""
-        return self.root / "feedforward" / run.scenario / f"{run.level_key}.json"
+        return self.root / FEEDFORWARD / run.scenario / f"{run.level_key}.json"
 
     def complete(self, run: PlannedRun) -> bool:
         """True if the run's file exists and says it is complete."""
@@ -129,7 +137,7 @@ class CampaignFolder:
         if not path.exists():
             return None
         stamp = time.strftime("%Y%m%dT%H%M%S")
-        aside = self.root / "aside" / f"{run.run_id.replace('/', '_')}.{stamp}.h5"
+        aside = self.root / ASIDE / f"{run.run_id.replace('/', '_')}.{stamp}.h5"
         aside.parent.mkdir(parents=True, exist_ok=True)
         os.replace(path, aside)
         return aside

@@ -85,6 +85,7 @@ def analyze(
         from analysis.campaign_data import RunSettings, scan_campaign
         from analysis.study import StudyOptions
         from analysis.study import analyze as run_study
+        from rig.manifest import ANALYSIS
 
         _choice("--estimator", estimator, ("H1", "H2"))
         _choice("--spread", spread, ("magnitude", "db", "complex"))
@@ -103,7 +104,7 @@ def analyze(
             reference=reference, confidence=confidence, spread=spread,  # type: ignore[arg-type]
             sigma=sigma, friction_force_n=friction_force))  # type: ignore[arg-type]
         comparison = _plan(result, Path(data_dir), plan)
-        _write(result, comparison, out or Path(data_dir) / "analysis", json, uff)
+        _write(result, comparison, out or Path(data_dir) / ANALYSIS, json, uff)
     _print(result, comparison)
     if result.partial:
         raise typer.Exit(EXIT_PARTIAL)

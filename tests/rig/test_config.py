@@ -78,3 +78,32 @@ def test_every_problem_of_a_file_is_reported_at_once(tmp_path: Path) -> None:
     with pytest.raises(ConfigError) as info:
         load_campaign(_write(tmp_path, text))
     assert len(info.value.problems) == 2
+
+
+@pytest.mark.parametrize("old, new, expected", [
+    ("name: t", "name: '..'", "campaign.yaml:1: name: '..' is the parent folder in a path, not a "
+                              "campaign's own folder; choose another name (got '..')"),
+    ("name: t", "name: .", "campaign.yaml:1: name: '.' is the folder itself in a path, not a "
+                           "campaign's own folder; choose another name (got '.')"),
+    ("  - name: bolt\n", "  - name: '..'\n", "campaign.yaml:5: scenarios[1].name: '..' is the "
+     "parent folder in a path, not a scenario's own folder; choose another name (got '..')"),
+    *[("  - name: bolt\n", f"  - name: {name}\n", f"campaign.yaml:5: scenarios[1].name: "
+       "reserved: the campaign folder's layout uses analysis, aside, feedforward, runs; choose "
+       f"another name (got '{name}')") for name in ("aside", "runs", "feedforward", "analysis")],
+])
+def test_names_that_are_path_components_or_layout_folders_are_refused(
+        tmp_path: Path, old: str, new: str, expected: str) -> None:
+    # `.`/`..` as a campaign's name wrote into the working folder; a scenario `aside` was silently
+    # left out by rig analyze (run files below an aside/ folder are set-aside runs)
+    with pytest.raises(ConfigError) as info:
+        load_campaign(_write(tmp_path, GOOD.replace(old, new)))
+    assert [p.replace(str(tmp_path) + "/", "") for p in info.value.problems] == [expected]
+
+
+@pytest.mark.parametrize("text", [
+    "name: &n [*n]\n",
+    "name: !!python/name:os.system\n",
+])
+def test_the_campaign_file_is_read_by_the_bounded_loader(tmp_path: Path, text: str) -> None:
+    with pytest.raises(ConfigError, match=r"campaign\.yaml:[12]: "):
+        load_campaign(_write(tmp_path, text))
