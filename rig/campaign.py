@@ -44,11 +44,15 @@ from rig.stimulus.excitation import Excitation, learn_profile
 from sim.schema.runfile import RunMetadata, Truth
 
 __all__ = ["CampaignEvent", "PacingError", "Planned", "Report", "RunEnded", "RunStarted",
-           "RunSummary", "Selection", "paced", "run_campaign"]
+           "RunSummary", "Selection", "SelectionError", "paced", "run_campaign"]
 
 
 class PacingError(ValueError):
     """`--virtual` asked of a rig that runs in real time only."""
+
+
+class SelectionError(ValueError):
+    """`--scenario`, `--levels` or `--repetitions` names nothing the campaign has."""
 
 
 def paced(campaign: Campaign, realtime: bool | None) -> bool:
@@ -115,21 +119,25 @@ Report = Callable[[CampaignEvent], None]
 
 
 def select_plan(campaign: Campaign, selection: Selection) -> list[PlannedRun]:
-    """The planned runs after the CLI's filters; a filter naming nothing known is an error."""
+    """The planned runs after the CLI's filters; a filter naming nothing known is a
+    `SelectionError` naming the values and the campaign's choices."""
     spec = campaign.spec
     names = [s.name for s in spec.scenarios]
     scenarios = list(selection.scenarios or names)
     unknown = [s for s in scenarios if s not in names]
     if unknown:
-        raise ValueError(f"--scenario: expected names from {names}, got {unknown}")
+        raise SelectionError(f"--scenario: expected scenarios of the campaign "
+                             f"({', '.join(names)}), got {', '.join(unknown)}")
     levels = list(spec.levels_n)
     chosen = [float(q) for q in (selection.levels_n or levels)]
     missing = [q for q in chosen if q not in levels]
     if missing:
-        raise ValueError(f"--levels: expected levels of the campaign {levels} N, got {missing}")
-    reps = selection.repetitions or spec.repetitions
+        raise SelectionError(f"--levels: expected levels of the campaign "
+                             f"({', '.join(f'{q:g}' for q in levels)} N), got "
+                             f"{', '.join(f'{q:g}' for q in missing)}")
+    reps = spec.repetitions if selection.repetitions is None else selection.repetitions
     if reps < 1:
-        raise ValueError(f"--repetitions: expected >= 1, got {reps}")
+        raise SelectionError(f"--repetitions: expected >= 1, got {reps}")
     return [r for r in plan_runs(names, levels, reps)
             if r.scenario in scenarios and r.level_n in chosen]
 
@@ -273,6 +281,7 @@ def run_campaign(campaign: Campaign, *, out: Path | None, selection: Selection, 
     from rig.backends.emulated import emulated_link
 
     pace = paced(campaign, realtime)  # before anything starts
+    chosen = set(select_plan(campaign, selection))   # before anything is made
     if pace:
         loop_cpu()  # RIG_LOOP_CPU checked here, not at the first run
     with emulated_link(campaign):  # rig.emulator: checked, the veth pair up, removed at the end
@@ -282,7 +291,7 @@ def run_campaign(campaign: Campaign, *, out: Path | None, selection: Selection, 
         plan = plan_runs([s.name for s in campaign.spec.scenarios], campaign.spec.levels_n,
                          max(campaign.spec.repetitions, selection.repetitions or 0))
         todo = [r for r in folder.prepare(plan, campaign.resolved_yaml(), resume=resume)
-                if r in set(select_plan(campaign, selection))]
+                if r in chosen]
         report(Planned(todo))
         session = _Session(campaign, folder, pace, sinks)
         n = workers or os.cpu_count() or 1

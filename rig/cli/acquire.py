@@ -173,13 +173,14 @@ def acquire(
             "--bind", help="Address to serve on (--serve); loopback by default.")] = "127.0.0.1",
 ) -> None:
     """Run a campaign: scenarios x levels x repetitions of a constant-force chirp, into HDF5."""
-    from rig.campaign import Selection, run_campaign
+    from rig.campaign import Selection, run_campaign, select_plan
     from rig.config import load_campaign
     from rig.live.hub import HubOptions, can_spawn_viewer, live_factory
 
     with input_errors():
         campaign = load_campaign(campaign_file)
         selection = Selection(scenario or None, levels or None, repetitions)
+        select_plan(campaign, selection)   # a bad filter: exit 2 before anything is made
         progress = Progress(len(campaign.spec.levels_n),
                             selection.repetitions or campaign.spec.repetitions)
         live = HubOptions(view=can_spawn_viewer() if view is None else view, rrd=rrd,

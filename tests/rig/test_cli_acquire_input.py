@@ -1,0 +1,61 @@
+"""`rig acquire` on bad input: exit 2 with a message naming the value (and the choices), no
+traceback, and nothing made (no campaign folder)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from rig.cli.app import app
+from rig.cli.common import EXIT_INPUT
+
+
+def acquire(path: Path, out: Path, *args: str):
+    return CliRunner().invoke(app, ["acquire", str(path), "--out", str(out), "--yes",
+                                    "--no-view", *args])
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--levels", "99"], "error: --levels: expected levels of the campaign (5 N), got 99\n"),
+    (["--levels", "5", "99", "0.5"],
+     "error: --levels: expected levels of the campaign (5 N), got 99, 0.5\n"),
+    (["--scenario", "nope"],
+     "error: --scenario: expected scenarios of the campaign (safe, bolt-removed), got nope\n"),
+    (["--repetitions", "0"], "error: --repetitions: expected >= 1, got 0\n"),
+])
+def test_a_selection_of_nothing_the_campaign_has_exits_2_and_makes_nothing(
+        tmp_path: Path, sim_campaign, args: list[str], message: str) -> None:
+    path = sim_campaign("short", seed=1, scenarios=("safe", "bolt-removed"))
+    result = acquire(path, tmp_path / "out", *args, "--rrd", str(tmp_path / "live.rrd"))
+    assert result.exit_code == EXIT_INPUT and isinstance(result.exception, SystemExit)
+    assert result.output == message
+    assert not (tmp_path / "out").exists() and not (tmp_path / "live.rrd").exists()
+
+
+def _laughs(levels: int) -> str:
+    return "name: &l0 lol\n" + "".join(f"x{i}: &l{i} [{', '.join([f'*l{i - 1}'] * 9)}]\n"
+                                       for i in range(1, levels + 1))
+
+
+@pytest.mark.parametrize("content, message", [
+    (_laughs(9).encode(), ":6: the file stands for more than 10000 values (aliases count "
+                          "their anchor's values each time they are used)"),
+    (b"name: &n [*n]\n", ":1: recursive alias *n (used inside its own anchor &n)"),
+    ("name: café\n".encode("latin-1"), ":1: not UTF-8 text (byte 0xe9 at column 10); save the "
+                                       "file as UTF-8"),
+    (b"name: !!python/name:os.system\n", ":1: name: unsupported tag !!python/name:os.system "
+                                         "(only plain values, lists and mappings are read)"),
+    (b"name: x\ndescription: " + b"y" * (2 << 20) + b"\n",   # was copied into every run file
+     f":1: the file is {(2 << 20) + 22} bytes; a configuration file has at most 1048576 "
+     "(1 MiB)"),
+])
+def test_a_hostile_campaign_file_exits_2_naming_file_and_line(
+        tmp_path: Path, content: bytes, message: str) -> None:
+    path = tmp_path / "hostile.yaml"
+    path.write_bytes(content)
+    result = acquire(path, tmp_path / "out")
+    assert result.exit_code == EXIT_INPUT and isinstance(result.exception, SystemExit)
+    assert result.output == f"{path}{message}\n"
+    assert not (tmp_path / "out").exists()
