@@ -10,7 +10,9 @@
   backend identity, start time, limits, caller metadata), the channel descriptions, the empty
   `samples` dataset and the stop record's attributes with placeholders (status `running`); then
   switches to SWMR. From then on nothing is created: rows are appended and the stop record is
-  overwritten in place, so that it can still be written when the disk is full.
+  overwritten in place, so that it can still be written when the disk is full. If `begin` fails
+  (a full disk), the file is removed (it holds no row; a half-made file must not look like a run)
+  and the error is an OSError naming the file and saying "disk full".
 - `consume(rows)` (the sink thread): appends a block to `samples`; `flush()` about twice a second.
   What was flushed survives a SIGKILL of the process; readers open the file with `swmr=True`.
 - `end(result)`: writes the stop record (status, reason, end time, counts, lateness summary, control
@@ -82,6 +84,14 @@ def _write_error(path: Path, exc: Exception) -> OSError:
     return OSError(code, f"cannot write {path}: {first[0] if first else type(exc).__name__}")
 
 
+def _close(f: h5py.File) -> None:
+    """Close `f`, also after a failed write (HDF5 reports it once more on the first close)."""
+    try:
+        f.close()
+    except Exception:
+        f.close()
+
+
 class Recorder:
     """Writes one run into the HDF5 file at `path` (see the module docstring)."""
 
@@ -109,14 +119,24 @@ class Recorder:
         self._failed = False
 
     def begin(self, start: StartRecord) -> None:
-        """Create the file, write the start record, create every object, switch to SWMR."""
-        f = h5py.File(self.path, "w-", libver="latest")
+        """Create the file, write the start record, create every object, switch to SWMR. If any
+        of it fails (a full disk) the file is removed: it holds no row yet, and a half-made file
+        must not look like a run; a write failure is an OSError naming the file."""
+        os.close(os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644))  # ours, new
         try:
-            self._write_start(f, start)
-            f.swmr_mode = True
-            f.flush()
+            f = h5py.File(self.path, "w", libver="latest")
+            try:
+                self._write_start(f, start)
+                f.swmr_mode = True
+                f.flush()
+            except BaseException:
+                _close(f)
+                raise
+        except (OSError, RuntimeError) as exc:  # how h5py reports a failed write
+            self.path.unlink(missing_ok=True)
+            raise _write_error(self.path, exc) from exc
         except BaseException:
-            f.close()
+            self.path.unlink(missing_ok=True)
             raise
         self._file = f
 
@@ -196,10 +216,7 @@ class Recorder:
             self._write_stop(f[STOP], result)
             f.flush()
         finally:
-            try:
-                f.close()
-            except Exception:  # HDF5 reports the earlier failed write once more; close again
-                f.close()
+            _close(f)
 
     def _write_stop(self, stop: h5py.Group, result: RunResult) -> None:
         """Overwrite the placeholders of the stop record in place (SWMR: no new objects)."""

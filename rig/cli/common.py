@@ -61,7 +61,8 @@ def input_errors() -> Iterator[None]:
         problems = getattr(exc, "problems", None)
         fail(list(problems) if problems else [f"error: {exc}"])
     except OSError as exc:  # an output file that cannot be written
-        fail([f"error: {exc.filename}: {exc.strerror}"])
+        where = f"{exc.filename}: " if exc.filename else ""  # else the message names the file
+        fail([f"error: {where}{exc.strerror or exc}"])
 
 
 # A further value of a multi-value option: a number or a START:STOP:N range.

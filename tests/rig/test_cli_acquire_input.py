@@ -3,6 +3,7 @@ traceback, and nothing made (no campaign folder)."""
 
 from __future__ import annotations
 
+import errno
 from pathlib import Path
 
 import pytest
@@ -59,3 +60,24 @@ def test_a_hostile_campaign_file_exits_2_naming_file_and_line(
     assert result.exit_code == EXIT_INPUT and isinstance(result.exception, SystemExit)
     assert result.output == f"{path}{message}\n"
     assert not (tmp_path / "out").exists()
+
+
+def test_a_full_disk_names_the_run_file_and_leaves_no_half_made_file(
+        tmp_path: Path, sim_campaign, monkeypatch: pytest.MonkeyPatch) -> None:
+    # it said "error: None: Unable to synchronously create file (...)" and left a zero-byte file
+    import h5py
+
+    def full(name: str | Path, *args: object, **kwargs: object) -> None:
+        Path(name).write_bytes(b"")   # HDF5 has made the file when its first write fails
+        raise OSError(errno.ENOSPC, "Unable to synchronously create file (file write failed: "
+                                    f"filename = '{name}', errno = 28, error message = 'No "
+                                    "space left on device', total write size = 48)")
+
+    monkeypatch.setattr(h5py, "File", full)
+    out = tmp_path / "out"
+    result = acquire(sim_campaign("short", seed=1), out, "--workers", "1")
+    assert result.exit_code == EXIT_INPUT and isinstance(result.exception, SystemExit)
+    run = out / "runs/safe/L1-5N/rep01.h5"
+    assert result.output.splitlines()[-1] == (f"error: cannot write {run}: disk full (No space "
+                                              "left on device)")
+    assert not list(out.rglob("*.h5"))

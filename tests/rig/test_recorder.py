@@ -208,6 +208,35 @@ def test_a_full_disk_aborts_the_run_and_leaves_a_readable_file(tmp_path: Path) -
     assert not np.isnan(run.samples).any()
 
 
+CHILD_FULL_AT_BEGIN = """
+import json, resource, signal, sys
+from rig.testing.fakes import LinearBackend, SineStimulus
+from rig.loop.limits import Limits
+from rig.loop.cycle import run_once
+from rig.recorder import Recorder
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)   # writes past the limit fail with EFBIG
+resource.setrlimit(resource.RLIMIT_FSIZE, (0, resource.RLIM_INFINITY))   # not a byte
+limits = Limits(max_force_n=50, max_displacement_m=0.1, max_drive_v=5, max_drive_slew_v_per_s=1e3)
+try:
+    run_once(LinearBackend(), SineStimulus(duration_s=1.0),
+             Recorder(sys.argv[1], config_yaml="x: 1\\n", metadata={}),
+             limits=limits, realtime=False, ramp_s=0.05)
+except OSError as exc:
+    print(json.dumps({"error": str(exc)}))
+"""
+
+
+def test_a_disk_full_before_the_first_row_leaves_no_file_and_names_it(tmp_path: Path) -> None:
+    # it left a zero-byte file where the run's file goes, and the error named no file
+    path = tmp_path / "run.h5"
+    child = subprocess.run([sys.executable, "-c", CHILD_FULL_AT_BEGIN, str(path)],
+                           capture_output=True, text=True, timeout=120, check=False)
+    assert child.returncode == 0, child.stderr
+    assert json.loads(child.stdout) == {
+        "error": f"[Errno 27] cannot write {path}: disk full (File too large)"}
+    assert not path.exists()
+
+
 CHILD_KILLED = """
 import sys, time
 from rig.backends.base import Sample
