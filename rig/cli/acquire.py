@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Annotated, TextIO
 
 import typer
 
-from rig.cli.common import MultiValueCommand, input_errors
+from rig.cli.common import MultiValueCommand, input_errors, new_file
 
 if TYPE_CHECKING:
     from rig.campaign import CampaignEvent, RunSummary
@@ -165,8 +165,8 @@ def acquire(
             "--view/--no-view", help="Live view in a rerun viewer (default: on where a viewer "
                                      "can be spawned: a display, not CI).")] = None,
         rrd: Annotated[Path | None, typer.Option(
-            "--rrd", help="Save the live recording to this .rrd file (new).", dir_okay=False)
-        ] = None,
+            "--rrd", help="Save the live recording to this .rrd file (new).", dir_okay=False,
+            callback=new_file)] = None,
         serve: Annotated[bool, typer.Option(
             "--serve", help="Serve the live recording over gRPC for a viewer elsewhere.")] = False,
         bind: Annotated[str, typer.Option(

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from rig.cli.common import JsonOption, fail, input_errors
+from rig.cli.common import JsonOption, fail, input_errors, new_file
 
 if TYPE_CHECKING:
     from analysis.planned import PlanComparison
@@ -49,7 +49,7 @@ def analyze(
         json: JsonOption = None,
         uff: Annotated[Path | None, typer.Option(
             "--uff", help="Write the mean FRFs (and coherences) as UFF dataset 58 (new file).",
-            dir_okay=False, show_default=False)] = None,
+            dir_okay=False, show_default=False, callback=new_file)] = None,
         friction_force: Annotated[float | None, typer.Option(
             "--friction-force", help="Friction force at the joint, N, for beta = F / Q0 "
                                      "(default: the campaign's).", show_default=False)] = None,
@@ -90,9 +90,6 @@ def analyze(
         _choice("--estimator", estimator, ("H1", "H2"))
         _choice("--spread", spread, ("magnitude", "db", "complex"))
         _choice("--sigma", sigma, ("per_frequency", "band"))
-        if uff is not None and uff.exists():
-            raise typer.BadParameter(f"expected a new file, got existing {uff}",
-                                     param_hint="'--uff'")
         settings = RunSettings(resolution_hz=resolution, band_hz=band, estimator=estimator,
                                max_control_error_db=max_control_error,
                                min_coherence=min_coherence)  # type: ignore[arg-type]

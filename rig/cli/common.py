@@ -25,6 +25,7 @@ __all__ = [
     "emit",
     "fail",
     "input_errors",
+    "new_file",
     "spread_values",
 ]
 
@@ -104,19 +105,31 @@ class MultiValueCommand(TyperCommand):
         return super().parse_args(ctx, spread_values(args, multiple))
 
 
-def _plot_path(path: Path | None) -> Path | None:
-    if path is not None and path.suffix.lower() not in PLOT_SUFFIXES:
-        raise typer.BadParameter(f"expected a file name ending in {', '.join(PLOT_SUFFIXES)}, "
-                                 f"got {str(path)!r}")
+def new_file(param: typer.CallbackParam, path: Path | None) -> Path | None:
+    """The callback of every output-file option (`--json`, `--csv`, `--plot`, `--uff`, `--rrd`):
+    an existing file is refused (exit 2) before anything runs. No command overwrites a file it
+    is given: it may be another run's result (and UFF and rrd files would be appended to)."""
+    if path is not None and path.exists():
+        fail([f"error: {param.opts[0]}: expected a new file, got existing {path}; remove it or "
+              "choose another name"])
     return path
 
 
+def _plot_path(param: typer.CallbackParam, path: Path | None) -> Path | None:
+    if path is not None and path.suffix.lower() not in PLOT_SUFFIXES:
+        raise typer.BadParameter(f"expected a file name ending in {', '.join(PLOT_SUFFIXES)}, "
+                                 f"got {str(path)!r}")
+    return new_file(param, path)
+
+
 JsonOption = Annotated[Path | None, typer.Option(
-    "--json", help="Write the machine-readable result to this JSON file.", dir_okay=False)]
+    "--json", help="Write the machine-readable result to this JSON file (new).", dir_okay=False,
+    callback=new_file)]
 CsvOption = Annotated[Path | None, typer.Option(
-    "--csv", help="Write the result as a table to this CSV file.", dir_okay=False)]
+    "--csv", help="Write the result as a table to this CSV file (new).", dir_okay=False,
+    callback=new_file)]
 PlotOption = Annotated[Path | None, typer.Option(
-    "--plot", help="Draw the figure into this file (.png, .pdf or .svg).", dir_okay=False,
+    "--plot", help="Draw the figure into this file (new; .png, .pdf or .svg).", dir_okay=False,
     callback=_plot_path)]
 
 

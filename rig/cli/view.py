@@ -15,7 +15,7 @@ from typing import Annotated
 
 import typer
 
-from rig.cli.common import fail, input_errors
+from rig.cli.common import fail, input_errors, new_file
 
 __all__ = ["view"]
 
@@ -24,7 +24,8 @@ def view(
         path: Annotated[Path, typer.Argument(
             metavar="RUN.h5 | CAMPAIGN_DIR", help="A run file or a campaign folder.")],
         rrd: Annotated[Path | None, typer.Option(
-            "--rrd", help="Save the recording to this .rrd file (new).", dir_okay=False)] = None,
+            "--rrd", help="Save the recording to this .rrd file (new).", dir_okay=False,
+            callback=new_file)] = None,
         show: Annotated[bool | None, typer.Option(
             "--view/--no-view", help="Open a viewer (default: where one can be spawned, unless "
                                      "--rrd or --serve is given).")] = None,

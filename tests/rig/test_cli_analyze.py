@@ -87,7 +87,9 @@ def test_a_missing_reference_gives_a_partial_result(copy: Path) -> None:
     (["{copy}", "--spread", "phase"], "expected one of magnitude, db, complex, got 'phase'"),
     (["{copy}", "--band", "7", "1"], "band_hz: expected (low, high) with 0 <= low < high Hz"),
     (["{copy}", "--min-coherence", "2"], "min_coherence: expected 0 <= min_coherence <= 1"),
-    (["{copy}", "--uff", "{existing}"], "expected a new file, got existing"),
+    (["{copy}", "--uff", "{existing}"], "--uff: expected a new file, got existing"),
+    # --json overwrote an existing file while --uff refused: one rule (rig.cli.common.new_file)
+    (["{copy}", "--json", "{existing}"], "--json: expected a new file, got existing"),
     (["{only_bad}"], "no usable run"),
 ])
 def test_bad_input_exits_2_with_a_message(copy: Path, tmp_path: Path, args: list[str],
@@ -103,6 +105,7 @@ def test_bad_input_exits_2_with_a_message(copy: Path, tmp_path: Path, args: list
     assert result.exit_code == EXIT_INPUT, result.output
     assert match in " ".join(result.stderr.replace("│", " ").split()), result.stderr
     assert not (copy / "analysis").exists()
+    assert (tmp_path / "existing.uff").read_text() == ""
 
 
 def _plan(path: Path, name: str = "fake", detected: bool = False) -> Path:

@@ -35,6 +35,7 @@ def flat(text: str) -> str:
 
 def ok_json(tmp_path: Path, *args: object) -> dict:
     out = tmp_path / "out.json"
+    out.unlink(missing_ok=True)   # --json takes a new file only
     result = run(*args, "--json", out)
     assert result.exit_code == 0, result.output
     return json.loads(out.read_text())
@@ -316,3 +317,15 @@ def test_a_foreign_value_error_is_a_bug_not_bad_input(monkeypatch):
     result = run("simulate", "modal", FIG2)
     assert result.exit_code == 1
     assert isinstance(result.exception, ValueError)
+
+
+@pytest.mark.parametrize("option, name", [("--json", "r.json"), ("--csv", "r.csv"),
+                                          ("--plot", "r.png")])
+def test_an_existing_output_file_is_refused_not_overwritten(tmp_path, option, name):
+    # one rule for every output-file option, as --uff and --rrd had: a new file only
+    existing = tmp_path / name
+    existing.write_text("another result\n")
+    result = run("simulate", "modal", FIG2, option, existing)
+    assert result.exit_code == 2
+    assert f"error: {option}: expected a new file, got existing {existing}" in result.output
+    assert existing.read_text() == "another result\n"
