@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Annotated, TextIO
 
 import typer
 
-from rig.cli.common import MultiValueCommand, input_errors
+from rig.cli.common import MultiValueCommand, input_errors, new_file
 
 if TYPE_CHECKING:
     from rig.campaign import CampaignEvent, RunSummary
@@ -171,8 +171,8 @@ def acquire(
             "--view/--no-view", help="Live view in a rerun viewer (default: on where a viewer "
                                      "can be spawned: a display, not CI).")] = None,
         rrd: Annotated[Path | None, typer.Option(
-            "--rrd", help="Save the live recording to this .rrd file (new).", dir_okay=False)
-        ] = None,
+            "--rrd", help="Save the live recording to this .rrd file (new).", dir_okay=False,
+            callback=new_file)] = None,
         serve: Annotated[bool, typer.Option(
             "--serve", help="Serve the live recording over gRPC for a viewer elsewhere.")] = False,
         bind: Annotated[str, typer.Option(
@@ -180,7 +180,7 @@ def acquire(
                       "other hosts can reach is warned of (no authentication).")] = "127.0.0.1",
 ) -> None:
     """Run a campaign: scenarios x levels x repetitions of a constant-force chirp, into HDF5."""
-    from rig.campaign import Selection, run_campaign
+    from rig.campaign import Selection, run_campaign, select_plan
     from rig.config import load_campaign
     from rig.live.hub import HubOptions, can_spawn_viewer, live_factory
     from rig.loop.signals import StopSignals
@@ -190,6 +190,7 @@ def acquire(
     with input_errors():
         campaign = load_campaign(campaign_file)
         selection = Selection(scenario or None, levels or None, repetitions)
+        select_plan(campaign, selection)   # a bad filter: exit 2 before anything is made
         progress = Progress(len(campaign.spec.levels_n),
                             selection.repetitions or campaign.spec.repetitions)
         live = HubOptions(view=can_spawn_viewer() if view is None else view, rrd=rrd,
