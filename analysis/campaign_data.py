@@ -29,7 +29,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from analysis.dataset import RunFileError, read_run
 from analysis.defaults import (
@@ -41,6 +40,7 @@ from analysis.defaults import (
     DEFAULT_WINDOW,
 )
 from analysis.frf import Estimator, FrfError, FrfEstimate, frf_with_coherence
+from analysis.run_config import RunConfig, run_config
 from sim.schema.runfile import run_files
 
 __all__ = ["CampaignData", "CampaignDataError", "RunRecord", "RunSettings", "read_record",
@@ -60,7 +60,10 @@ class RunSettings:
     band_hz (Hz): the analysis band (default the campaign's, else 1-7 Hz); frf_band_hz (Hz): where
     the FRF is kept (default the excited chirp band, clipped to [resolution, fs / 2]);
     max_control_error_db (dB): leave out runs whose control deviated more (inf: never);
-    min_coherence (1): leave out runs whose mean coherence over the band is lower (0: never).
+    min_coherence (1): leave out runs whose mean coherence over the band is lower (0: never);
+    campaign_identity: the campaign folder's (its manifest's `identity`): leave out runs whose
+    metadata names another campaign (None: not checked), or with `include_foreign` use them,
+    each with a note.
     """
 
     resolution_hz: float | None = None
@@ -70,6 +73,8 @@ class RunSettings:
     window: str = DEFAULT_WINDOW
     max_control_error_db: float = DEFAULT_MAX_CONTROL_ERROR_DB
     min_coherence: float = DEFAULT_MIN_COHERENCE
+    campaign_identity: str | None = None
+    include_foreign: bool = False
 
     def __post_init__(self) -> None:
         for name in ("band_hz", "frf_band_hz"):
@@ -93,7 +98,9 @@ class RunRecord:
 
     fs_hz (Hz); band_hz: the analysis band used (Hz); control_*_db: the stop record's force-level
     deviation (dB, NaN when unknown); lateness_*_s (s); bad_cycles: lost frames / WKC errors;
-    rows_lost: rows dropped by the ring or not written; mean_coherence over band_hz (1).
+    rows_lost: rows dropped by the ring or not written; mean_coherence over band_hz (1);
+    campaign_identity: the metadata's ("" unknown: a file written before it was recorded);
+    note: something the report says of a run that is used (e.g. of another campaign, included).
     """
 
     path: Path
@@ -102,6 +109,7 @@ class RunRecord:
     level_n: float | None = None
     repetition: int = 0
     campaign: str = ""
+    campaign_identity: str = ""
     damaged: bool | None = None
     friction_force_n: float | None = None
     status: str = "unreadable"
@@ -121,6 +129,7 @@ class RunRecord:
     software: Mapping[str, str] = field(default_factory=dict)
     config_yaml: str = ""
     estimate: FrfEstimate | None = None
+    note: str | None = None
 
     @property
     def used(self) -> bool:
@@ -182,45 +191,83 @@ def scan_campaign(root: str | Path, settings: RunSettings = RunSettings(), *,
 
 
 def read_record(path: Path, settings: RunSettings, base: Path | None = None) -> RunRecord:
-    """One run file -> its `RunRecord` (never raises for a bad file: it is left out instead)."""
+    """One run file -> its `RunRecord`. Never raises for a bad file, whatever is wrong in it: the
+    run is left out with the reason instead, and the other runs are read."""
     shown = path.relative_to(base) if base is not None and path.is_relative_to(base) else path
+    try:
+        return _read_record(path, shown, settings)
+    except Exception as exc:  # one crafted file must not end the analysis of the others
+        return RunRecord(path=shown, run_id=str(shown),
+                         reason=f"unreadable run file: {type(exc).__name__}: {_first_line(exc)}")
+
+
+def _read_record(path: Path, shown: Path, settings: RunSettings) -> RunRecord:
     try:
         run = read_run(path)
     except (RunFileError, OSError, KeyError, ValueError) as exc:
-        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        return RunRecord(path=shown, run_id=str(shown), reason=f"unreadable run file: {first}")
-    stop, config = run.stop, _config(run.config_yaml)
+        return RunRecord(path=shown, run_id=str(shown),
+                         reason=f"unreadable run file: {_first_line(exc)}")
+    stop = run.stop
     if "scenario" not in run.metadata or "level_n" not in run.metadata:
         return RunRecord(path=shown, run_id=str(run.metadata.get("run_id", shown)),
                          status=run.end_status,
                          reason="no scenario/level_n in the run's metadata: not a campaign run")
     try:
         meta = run.run_metadata()
+        fs_hz = 1.0 / _positive(run.start.get("cycle_s"), "start.cycle_s")
     except RunFileError as exc:
         return RunRecord(path=shown, run_id=str(shown), status=run.end_status,
                          reason=f"bad run metadata: {str(exc).removeprefix(f'{path}: ')}")
+    try:
+        config = run_config(run.config_yaml)
+    except RunFileError as exc:
+        return RunRecord(path=shown, run_id=meta.run_id, status=run.end_status,
+                         reason=f"bad run configuration: {exc}")
     record = RunRecord(
         path=shown, run_id=meta.run_id, scenario=meta.scenario, level_n=meta.level_n,
-        repetition=meta.repetition, campaign=meta.campaign, damaged=meta.truth,
-        friction_force_n=_first_number(meta.friction_force_n, config.get("friction_force_n")),
-        status=run.end_status, fs_hz=1.0 / run.cycle_s,
-        band_hz=settings.band_hz or _band(config.get("analysis", {}).get("band_hz")),
-        reference=_text(config.get("reference")),
-        confidence=_number(config.get("analysis", {}).get("confidence")),
+        repetition=meta.repetition, campaign=meta.campaign,
+        campaign_identity=meta.campaign_identity, damaged=meta.truth,
+        friction_force_n=_number(meta.friction_force_n) or config.friction_force_n,
+        status=run.end_status, fs_hz=fs_hz,
+        band_hz=settings.band_hz or config.band_hz or DEFAULT_BAND_HZ,
+        reference=config.reference, confidence=config.confidence,
         mode=str(run.start.get("mode", "")),
-        control_max_db=float(stop.get("control_max_deviation_db", math.nan)),
-        control_rms_db=float(stop.get("control_rms_deviation_db", math.nan)),
-        lateness_p99_s=float(stop.get("lateness_p99_s", math.nan)),
-        lateness_max_s=float(stop.get("lateness_max_s", math.nan)),
-        bad_cycles=int(stop.get("bad_cycles", -1)),
-        rows_lost=int(stop.get("rows_dropped", 0)) + int(stop.get("rows_not_recorded", 0)),
+        control_max_db=_number(stop.get("control_max_deviation_db"), math.nan),
+        control_rms_db=_number(stop.get("control_rms_deviation_db"), math.nan),
+        lateness_p99_s=_number(stop.get("lateness_p99_s"), math.nan),
+        lateness_max_s=_number(stop.get("lateness_max_s"), math.nan),
+        bad_cycles=_count(stop.get("bad_cycles", -1)),
+        rows_lost=_count(stop.get("rows_dropped", 0)) + _count(stop.get("rows_not_recorded", 0)),
         software={k.removeprefix("software_"): str(v) for k, v in run.start.items()
                   if k.startswith("software_")},
         config_yaml=run.config_yaml)
+    foreign = _foreign(record, settings.campaign_identity)
+    if foreign is not None and not settings.include_foreign:
+        return record.leave_out(f"{foreign} (--include-foreign uses it)")
+    if foreign is not None:
+        record = replace(record, note=f"{foreign}: included (--include-foreign)")
     reason = _header_problem(record, settings)
     if reason is not None:
         return record.leave_out(reason)
     return _with_frf(record, run, config, settings)
+
+
+def _foreign(record: RunRecord, identity: str | None) -> str | None:
+    """Why the run is of another campaign than the folder's `identity` (None: it is not, or not
+    checked). A run without an identity (written before rig recorded it) goes by its name."""
+    if identity is None or record.campaign_identity == identity:
+        return None
+    if not record.campaign_identity:
+        if record.campaign == identity.rsplit(":", 1)[0]:
+            return None
+        return (f"of another campaign: {record.campaign!r} (identity unknown), the folder's "
+                f"manifest is of {identity!r}")
+    return (f"of another campaign: {record.campaign_identity!r}, the folder's manifest is of "
+            f"{identity!r}")
+
+
+def _first_line(exc: BaseException) -> str:
+    return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
 
 
 def _header_problem(record: RunRecord, settings: RunSettings) -> str | None:
@@ -234,10 +281,10 @@ def _header_problem(record: RunRecord, settings: RunSettings) -> str | None:
     return None
 
 
-def _with_frf(record: RunRecord, run: Any, config: Mapping[str, Any],
+def _with_frf(record: RunRecord, run: Any, config: RunConfig,
               settings: RunSettings) -> RunRecord:
     """The run's FRF over the FRF band, or the record left out with the reason."""
-    end = int(run.stop.get("ramp_start_cycle", -1))
+    end = _count(run.stop.get("ramp_start_cycle", -1))
     rows = slice(0, end if end > 0 else None)  # the chirp, without the ramp-down to 0 V
     try:
         force, displacement = run.column("force_n")[rows], run.column("displacement_m")[rows]
@@ -248,8 +295,7 @@ def _with_frf(record: RunRecord, run: Any, config: Mapping[str, Any],
         if bad.size:
             return record.leave_out(f"NaNs: {bad.size} non-finite samples in {name} "
                                     f"(rows {bad[0]}-{bad[-1]})")
-    resolution = settings.resolution_hz or _number(
-        config.get("analysis", {}).get("resolution_hz")) or DEFAULT_RESOLUTION_HZ
+    resolution = settings.resolution_hz or config.resolution_hz or DEFAULT_RESOLUTION_HZ
     frf_band = settings.frf_band_hz or _excited_band(config, resolution, record.fs_hz)
     try:
         estimate = frf_with_coherence(force, displacement, record.fs_hz, window=settings.window,
@@ -270,41 +316,33 @@ def _with_frf(record: RunRecord, run: Any, config: Mapping[str, Any],
     return record
 
 
-def _excited_band(config: Mapping[str, Any], resolution: float,
-                  fs_hz: float) -> tuple[float, float]:
+def _excited_band(config: RunConfig, resolution: float, fs_hz: float) -> tuple[float, float]:
     """The chirp's band from the run's configuration (default 0-10 Hz) within [res, fs / 2]."""
-    chirp = config.get("chirp") or {}
-    lo = max(float(chirp.get("f_start_hz", 0.0)), resolution)
-    return lo, min(float(chirp.get("f_stop_hz", 10.0)), fs_hz / 2)
+    lo = max(config.f_start_hz or 0.0, resolution)
+    hi = config.f_stop_hz if config.f_stop_hz is not None else 10.0
+    return lo, min(hi, fs_hz / 2)
 
 
-def _config(text: str) -> dict[str, Any]:
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError:
-        return {}
-    return data if isinstance(data, dict) else {}
-
-
-def _band(value: Any) -> tuple[float, float]:
-    if isinstance(value, list | tuple) and len(value) == 2:
-        return float(value[0]), float(value[1])
-    return DEFAULT_BAND_HZ
-
-
-def _number(value: Any) -> float | None:
-    """A finite number, else None (NaN is the recorder's "not known")."""
+def _number(value: Any, default: float | None = None) -> Any:
+    """A finite number (a bool is none), else `default` (NaN is the recorder's "not known")."""
+    if isinstance(value, bool):
+        return default
     try:
         number = float(value)
-    except (TypeError, ValueError):
-        return None
-    return number if math.isfinite(number) else None
+    except (TypeError, ValueError, OverflowError):
+        return default
+    return number if math.isfinite(number) else default
 
 
-def _first_number(*values: Any) -> float | None:
-    return next((n for n in map(_number, values) if n is not None), None)
+def _count(value: Any) -> int:
+    """A count of the stop record; -1 (not known) for anything but an integer."""
+    number = _number(value)
+    return int(number) if number is not None and number == int(number) else -1
 
 
-def _text(value: Any) -> str | None:
-    return None if value is None or value == "" else str(value)
-
+def _positive(value: Any, key: str) -> float:
+    """A finite number > 0, else `RunFileError` naming `key`."""
+    number = _number(value)
+    if number is None or number <= 0:
+        raise RunFileError(f"{key}: expected a number > 0, got {value!r}")
+    return number

@@ -11,12 +11,13 @@ A run whose stop record still says `running` is *incomplete*: its writer was kil
 writing); its rows are the ones flushed, which the recorder does about twice a second. Files are
 opened in SWMR read mode: the only mode in which HDF5 opens a file whose SWMR writer never closed.
 `read_status(path)` reads only the end status; `is_complete(path)` is False for anything else,
-unreadable files included.
+unreadable files included. `read_blocks(path, columns)` gives columns a block of rows at a time
+(`BLOCK_ROWS`): what a run's length must not cost in memory (the campaign's profile learning).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -36,9 +37,13 @@ from sim.schema.runfile import (
     RunMetadata,
 )
 
-__all__ = ["Run", "RunFileError", "is_complete", "read_run", "read_status"]
+__all__ = ["BLOCK_ROWS", "Run", "RunFileError", "is_complete", "read_blocks", "read_run",
+           "read_status"]
 
 Status = Literal["complete", "aborted", "incomplete"]
+
+BLOCK_ROWS = 65_536
+"""Rows `read_blocks` reads at once (65 536 rows of the 11 columns of a run: 5.8 MB)."""
 
 
 @dataclass(frozen=True)
@@ -81,11 +86,14 @@ class Run:
         return self.units[self._index(name)]
 
     def _index(self, name: str) -> int:
-        try:
-            return self.columns.index(name)
-        except ValueError:
-            raise RunFileError(f"column: expected one of {list(self.columns)}, got {name!r}"
-                               ) from None
+        return _column_index(self.columns, name)
+
+
+def _column_index(columns: tuple[str, ...], name: str) -> int:
+    try:
+        return columns.index(name)
+    except ValueError:
+        raise RunFileError(f"column: expected one of {list(columns)}, got {name!r}") from None
 
 
 def _plain(value: Any) -> Any:
@@ -158,6 +166,22 @@ def is_complete(path: str | Path) -> bool:
         return False
 
 
+def read_blocks(path: str | Path, columns: Sequence[str]) -> Iterator[tuple[np.ndarray, ...]]:
+    """The run file's `columns` (float64, one array each), `BLOCK_ROWS` rows at a time in order:
+    at most one block of the file is in memory, whatever the run's length."""
+    path = Path(path)
+    with _open(path) as f:
+        try:
+            samples = f[SAMPLES]
+            names = tuple(_attrs(samples)["columns"])
+        except KeyError as exc:
+            raise RunFileError(f"{path}: missing object: {exc}") from None
+        index = [_column_index(names, name) for name in columns]
+        for row in range(0, samples.shape[0], BLOCK_ROWS):
+            block = samples[row:row + BLOCK_ROWS]
+            yield tuple(np.ascontiguousarray(block[:, i]) for i in index)
+
+
 def read_run(path: str | Path) -> Run:
     """Read the whole run file at `path`."""
     path = Path(path)
@@ -178,7 +202,10 @@ def read_run(path: str | Path) -> Run:
     if samples.shape[1:] != (len(columns),):
         raise RunFileError(f"{path}: samples: expected {len(columns)} columns, "
                            f"got shape {samples.shape}")
+    config_yaml = _plain(config)
+    if not isinstance(config_yaml, str):
+        raise RunFileError(f"{path}: config_yaml: expected text, got {type(config_yaml).__name__}")
     return Run(path=path, format_version=version, status=status, reason=reason, columns=columns,
                units=tuple(sattrs["units"]), descriptions=tuple(sattrs["descriptions"]),
                samples=samples, start=start, stop=stop if status != "incomplete" else {},
-               metadata=metadata, config_yaml=_plain(config))
+               metadata=metadata, config_yaml=config_yaml)

@@ -13,7 +13,8 @@ settings, configuration and software versions.
   coherence, spread (std over repetitions, in `spread_kind` units), repetitions, run_ids,
   left_out}}};
 - `false_alarm_tests`, `confusion` (null unless every scenario's truth is known), `runs` (data
-  quality per run), `problems`, `partial`, `settings`, `software`, `units`;
+  quality and campaign identity per run), `problems`, `partial`, `notes` (of runs used, e.g. of
+  another campaign with --include-foreign: no partial result), `settings`, `software`, `units`;
 - `plan` (null without one): {file, seeds, compared, agree, warnings, rows: [{scenario, level_n,
   beta, predicted, measured (each {error, error_eq27, detected, threshold, repetitions} or null),
   agree (null where a side is missing)}]}.
@@ -47,6 +48,7 @@ def summary(result: StudyResult, plan: PlanComparison | None = None) -> dict[str
     return _plain({
         "partial": result.partial,
         "problems": [str(p) for p in result.problems],
+        "notes": [str(n) for n in result.notes],
         "detections": [asdict(d) for d in result.detections],
         "false_alarm_tests": [asdict(d) for d in result.false_alarm_tests],
         "confusion": result.confusion,
@@ -76,7 +78,8 @@ def _level_json(level: LevelFrf) -> dict[str, Any]:
 
 
 def _run_json(r: Any) -> dict[str, Any]:
-    return {"run_id": r.run_id, "file": str(r.path), "scenario": r.scenario,
+    return {"run_id": r.run_id, "file": str(r.path), "campaign": r.campaign or None,
+            "campaign_identity": r.campaign_identity or None, "scenario": r.scenario,
             "level_n": r.level_n, "repetition": r.repetition, "status": r.status,
             "used": r.used, "left_out_reason": r.reason, "fs_hz": r.fs_hz,
             "control_max_db": r.control_max_db, "control_rms_db": r.control_rms_db,
@@ -162,6 +165,9 @@ def _status(result: StudyResult) -> str:
             f"{len(result.runs)} runs used; reference {_e(result.reference)!s}; band "
             f"{result.band_hz[0]:g}-{result.band_hz[1]:g} Hz; z = {result.threshold:.3f} at "
             f"{100 * result.confidence:g} % confidence.</p>")
+    if result.notes:
+        notes = "".join(f"<li>{_e(n)}</li>" for n in result.notes)
+        head += f"<p>Notes (used):</p><ul>{notes}</ul>"
     if not result.problems:
         return head
     items = "".join(f"<li>{_e(p)}</li>" for p in result.problems)

@@ -95,6 +95,7 @@ class StudyResult:
     problems: list[Problem] = field(default_factory=list)
     software: dict[str, str] = field(default_factory=dict)
     config_yaml: str = ""
+    notes: list[Problem] = field(default_factory=list)   # of used runs: not a partial result
 
     @property
     def partial(self) -> bool:
@@ -133,6 +134,7 @@ def analyze(data: CampaignData, options: StudyOptions = StudyOptions()) -> Study
         threshold=z_threshold(confidence), fs_hz=fs_hz, options=options, levels=levels,
         detections=detections, false_alarm_tests=splits, confusion=table, truth=truth,
         runs=runs, problems=problems, software=_software(runs),
+        notes=[Problem(r.label, r.note) for r in runs if r.used and r.note],
         config_yaml=next((r.config_yaml for r in runs if r.scenario == reference and r.used),
                          next((r.config_yaml for r in runs if r.config_yaml), "")))
 

@@ -33,7 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from rig.stimulus.control import ControlConfig, DriveProfile, control_quality
-from rig.stimulus.excitation import ChirpConfig, Excitation, learn_profile, tracked_amplitude
+from rig.stimulus.excitation import ChirpConfig, Excitation, tracked_amplitude
+from rig.stimulus.learning import learn_profile
 
 ROOT = Path(__file__).resolve().parent.parent
 LEVELS_N = (1.0, 3.0, 5.0, 7.0, 9.0, 11.0, 13.0)

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from analysis.dataset import is_complete, read_run
+from analysis.dataset import is_complete, read_blocks
 from rig.backends.base import Backend
 from rig.config import Campaign, RigSection
 from rig.loop.cycle import run_once
@@ -40,7 +40,8 @@ from rig.manifest import CampaignFolder, PlannedRun, campaign_identity, plan_run
 from rig.recorder import Recorder
 from rig.run_progress import QUEUE_SIZE, ProgressSink, Relay, RunProgress, post_to
 from rig.stimulus.control import DriveProfile
-from rig.stimulus.excitation import Excitation, learn_profile
+from rig.stimulus.excitation import Excitation
+from rig.stimulus.learning import LEARN_COLUMNS, learn_from_blocks
 from sim.schema.runfile import RunMetadata, Truth
 
 __all__ = ["CampaignEvent", "PacingError", "Planned", "Report", "RunEnded", "RunStarted",
@@ -191,7 +192,8 @@ def execute_run(campaign: Campaign, folder: CampaignFolder, run: PlannedRun, *,
         level_index=run.level_index, level_n=run.level_n, repetition=run.repetition,
         seed=run_seed(spec.rig.seed, run) if _seeded(spec.rig) else -1,
         friction_force_n=spec.friction_force_n or float("nan"),
-        damaged=_truth(campaign, run.scenario), feedforward=profile is not None)
+        damaged=_truth(campaign, run.scenario), feedforward=profile is not None,
+        campaign_identity=folder.identity)
     recorder = Recorder(path, config_yaml=campaign.resolved_yaml(),
                         metadata=metadata.to_attrs())
     extra = list(sinks(run, path)) if sinks else []
@@ -202,11 +204,9 @@ def execute_run(campaign: Campaign, folder: CampaignFolder, run: PlannedRun, *,
                       ramp_s=spec.ramp_s, sinks=extra)
     seconds = time.monotonic() - t0
     if result.status == "complete" and learning:
-        data = read_run(path)
-        profile_path.parent.mkdir(parents=True, exist_ok=True)
-        learn_profile(*(data.column(c) for c in ("chirp_freq_hz", "chirp_phase_rad", "force_n",
-                                                 "drive_amplitude_v", "target_force_n")),
-                      previous=profile, settings=spec.control.learning).save(profile_path)
+        profile_path.parent.mkdir(parents=True, exist_ok=True)   # the file read in blocks:
+        learn_from_blocks(lambda: read_blocks(path, LEARN_COLUMNS), previous=profile,
+                          settings=spec.control.learning).save(profile_path)
     quality = result.control_quality_db or (float("nan"), float("nan"))
     return RunSummary(run.run_id, result.end_status, result.cause, seconds, quality[0],
                       quality[1], result.lateness.p99_s, result.bad_cycles)

@@ -25,7 +25,8 @@ from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-__all__ = ["CampaignFolder", "FolderError", "PlannedRun", "check_plan_folder", "plan_runs"]
+__all__ = ["CampaignFolder", "FolderError", "PlannedRun", "check_plan_folder", "plan_runs",
+           "read_identity"]
 
 MANIFEST = "manifest.json"
 PLAN = "plan.json"   # analysis.planned.PLAN_FILE: a folder holding only it takes its campaign
@@ -66,7 +67,8 @@ def plan_runs(scenarios: Iterable[str], levels_n: Iterable[float], repetitions: 
 
 
 def campaign_identity(name: str, config_yaml: str) -> str:
-    """A digest of the resolved configuration: the same campaign has the same identity."""
+    """`name:digest`, the digest the first 16 hex digits of the SHA-256 of the campaign file's
+    text: the same campaign has the same identity (kept in the manifest and in every run file)."""
     return f"{name}:{hashlib.sha256(config_yaml.encode()).hexdigest()[:16]}"
 
 
@@ -146,6 +148,21 @@ class CampaignFolder:
         tmp = self.root / (MANIFEST + ".tmp")
         tmp.write_text(json.dumps(body, indent=1))
         os.replace(tmp, self.root / MANIFEST)
+
+
+def read_identity(root: Path) -> str | None:
+    """The campaign identity in `root`'s manifest; None without a manifest; `FolderError` for a
+    manifest that cannot be read or names none."""
+    manifest = root / MANIFEST
+    if not manifest.is_file():
+        return None
+    try:
+        identity = json.loads(manifest.read_text()).get("identity")
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError) as exc:
+        raise FolderError(f"{manifest}: unreadable manifest ({exc})") from None
+    if not isinstance(identity, str):
+        raise FolderError(f"{manifest}: identity: expected text, got {identity!r}")
+    return identity
 
 
 def check_plan_folder(root: Path, name: str) -> None:

@@ -11,7 +11,8 @@ is analysed.
 Exit codes: 0 complete result; 1 an unexpected failure; 2 bad input, nothing written (no such
 folder, no run files, a bad option, no usable run at all, a `--plan` file unreadable or of another
 campaign); 3 partial result: the outputs are written but some runs, levels or comparisons were
-left out (listed on stderr and in the report).
+left out (listed on stderr and in the report), a run of another campaign than the folder's
+manifest among them (`--include-foreign` uses such runs, each named in a note).
 A found DATA_DIR/plan.json that is unreadable or of another campaign is a warning, not a problem.
 """
 
@@ -79,6 +80,9 @@ def analyze(
             "--plan", help="rig plan's prediction to set beside the measurement (default: "
                            "DATA_DIR/plan.json if there).", dir_okay=False, show_default=False)
         ] = None,
+        include_foreign: Annotated[bool, typer.Option(
+            "--include-foreign", help="Use runs of another campaign than the folder's manifest "
+                                      "(default: left out, a partial result).")] = False,
 ) -> None:
     """Analyse recorded runs: FRF per scenario and level, damage z-test of Eq. (28), report."""
     with input_errors():
@@ -92,18 +96,26 @@ def analyze(
         if uff is not None and uff.exists():
             raise typer.BadParameter(f"expected a new file, got existing {uff}",
                                      param_hint="'--uff'")
+        identity, warnings = _identity(Path(data_dir))
         settings = RunSettings(resolution_hz=resolution, band_hz=band, estimator=estimator,
                                max_control_error_db=max_control_error,
-                               min_coherence=min_coherence)  # type: ignore[arg-type]
+                               min_coherence=min_coherence, campaign_identity=identity,
+                               include_foreign=include_foreign)  # type: ignore[arg-type]
         data = scan_campaign(data_dir, settings, workers=workers)
+        unknown = sum(r.used and not r.campaign_identity for r in data.runs)
+        if identity is not None and unknown:
+            warnings.append(f"{unknown} run(s) without a campaign identity (written before rig "
+                            f"recorded it): taken as of the folder's campaign by their name")
         if not any(r.used for r in data.runs):
             fail([f"{r.label}: {r.reason}" for r in data.runs]
                  + [f"error: {data_dir}: no usable run"])
         result = run_study(data, StudyOptions(
             reference=reference, confidence=confidence, spread=spread,  # type: ignore[arg-type]
             sigma=sigma, friction_force_n=friction_force))  # type: ignore[arg-type]
-        comparison = _plan(result, Path(data_dir), plan)
+        comparison = _plan(result, Path(data_dir), plan, identity)
         _write(result, comparison, out or Path(data_dir) / "analysis", json, uff)
+    for warning in warnings:
+        typer.echo(f"warning: {warning}", err=True)
     _print(result, comparison)
     if result.partial:
         raise typer.Exit(EXIT_PARTIAL)
@@ -115,17 +127,23 @@ def _choice(option: str, value: str, allowed: tuple[str, ...]) -> None:
                                  param_hint=f"'{option}'")
 
 
-def _plan(result: StudyResult, data_dir: Path, path: Path | None) -> PlanComparison | None:
-    """The plan beside the result: `--plan` must be good (else exit 2); a found one may fail."""
-    import json
-
-    from analysis.planned import PLAN_FILE, PlanComparison, PlanFileError, compare, read_plan
-    from rig.manifest import MANIFEST
+def _identity(data_dir: Path) -> tuple[str | None, list[str]]:
+    """The campaign identity of the folder's manifest (None: no manifest, a folder of run files,
+    or an unreadable one) and the warnings about it."""
+    from rig.manifest import FolderError, read_identity
 
     try:
-        identity = json.loads((data_dir / MANIFEST).read_text()).get("identity")
-    except (OSError, ValueError, AttributeError):
-        identity = None  # no manifest (a folder of run files): the names are checked
+        return read_identity(data_dir), []
+    except FolderError as exc:
+        return None, [f"{exc}: the runs' campaign is not checked"]
+
+
+def _plan(result: StudyResult, data_dir: Path, path: Path | None,
+          identity: str | None) -> PlanComparison | None:
+    """The plan beside the result: `--plan` must be good (else exit 2); a found one may fail.
+    Without the folder's `identity` the plan's campaign is checked by name."""
+    from analysis.planned import PLAN_FILE, PlanComparison, PlanFileError, compare, read_plan
+
     if path is not None:
         return compare(read_plan(path), result, identity)
     found = data_dir / PLAN_FILE
@@ -158,9 +176,11 @@ def _write(result: StudyResult, comparison: PlanComparison | None, out: Path,
 
 
 def _print(result: StudyResult, comparison: PlanComparison | None) -> None:
-    """Problems and plan warnings on stderr; the decisions (and the plan's) on stdout."""
+    """Problems, notes and plan warnings on stderr; the decisions (and the plan's) on stdout."""
     for problem in result.problems:
         typer.echo(f"problem: {problem}", err=True)
+    for note in result.notes:
+        typer.echo(f"note: {note}", err=True)
     for warning in comparison.warnings if comparison else []:
         typer.echo(f"warning: {warning}", err=True)
     used = sum(r.used for r in result.runs)

@@ -50,6 +50,7 @@ __all__ = [
     "DriveProfile",
     "ForceController",
     "LearningConfig",
+    "ProfileBins",
     "ProfileError",
     "control_quality",
 ]
@@ -267,34 +268,76 @@ class DriveProfile:
         moving average `smoothing_hz` wide. With `previous`, the result is averaged with it over
         `memory` runs (log domain); grid points the run did not reach keep `previous`'s values.
         """
-        s = settings or LearningConfig()
         f, u, t = (np.asarray(a, dtype=float) for a in (freq_hz, drive_amplitude_v, target_force_n))
         arrays = {"freq_hz": f, "drive_amplitude_v": u, "target_force_n": t}
         if force_amplitude_n is not None:
             arrays["force_amplitude_n"] = np.asarray(force_amplitude_n, dtype=float)
         _check_arrays(arrays)
-        if not np.all(np.isfinite(t)) or t.max(initial=0.0) <= 0:
+        bins = ProfileBins(float(t.max(initial=0.0)) if np.all(np.isfinite(t)) else math.nan,
+                           settings)
+        bins.add(f, u, t, arrays.get("force_amplitude_n"))
+        return bins.profile(previous)
+
+
+class ProfileBins:
+    """`DriveProfile.learn` in pieces: the samples of a run added block by block (`add`), the
+    profile made at the end (`profile`). Memory is one sum and one count per frequency bin, not per
+    sample: a run's length does not matter. `target_max_n` (N) is the run's largest target, known
+    before the first block (the fades' samples below half of it are left out)."""
+
+    def __init__(self, target_max_n: float, settings: LearningConfig | None = None) -> None:
+        if not (math.isfinite(target_max_n) and target_max_n > 0):
             raise ControlError("target_force_n: expected finite values with a maximum > 0 N")
-        keep = (t >= 0.5 * t.max()) & (u > 0) & np.isfinite(u) & np.isfinite(f) & (f >= 0)
+        self.target_max_n = target_max_n
+        self.settings = settings or LearningConfig()
+        self._counts = np.zeros(0)
+        self._sums = np.zeros(0)
+        self._f_min, self._f_max = math.inf, -math.inf
+
+    def add(self, freq_hz: NDArray[np.float64], drive_amplitude_v: NDArray[np.float64],
+            target_force_n: NDArray[np.float64],
+            force_amplitude_n: NDArray[np.float64] | None = None) -> None:
+        """Add samples (one per cycle; Hz, V, N, N): `log P` per sample as `DriveProfile.learn`
+        says, summed into its frequency bin."""
+        s, f, u, t = self.settings, freq_hz, drive_amplitude_v, target_force_n
+        if not np.all(np.isfinite(t)):
+            raise ControlError("target_force_n: expected finite values with a maximum > 0 N")
+        keep = (t >= 0.5 * self.target_max_n) & (u > 0) & np.isfinite(u) & np.isfinite(f) & \
+            (f >= 0)
         log_p = np.log(np.where(keep, u, 1.0) / np.where(keep, t, 1.0))
         if force_amplitude_n is not None:
-            a = arrays["force_amplitude_n"]
+            a = force_amplitude_n
             keep &= (a > 0) & np.isfinite(a)
             step = s.gain * np.log(np.where(keep, t, 1.0) / np.where(keep, a, 1.0))
             limit = s.max_step_db * _NEPER_PER_DB
             log_p = log_p + np.clip(step, -limit, limit)
-        if np.count_nonzero(keep) < 2:
-            raise ControlError("drive_amplitude_v: expected at least 2 samples with drive > 0 at "
-                               f"full target, got {np.count_nonzero(keep)}")
-        df = s.resolution_hz
         f_keep, log_keep = f[keep], log_p[keep]
-        i0, i1 = math.floor(f_keep.min() / df), math.ceil(f_keep.max() / df)
+        if f_keep.size == 0:
+            return
+        self._f_min = min(self._f_min, float(f_keep.min()))
+        self._f_max = max(self._f_max, float(f_keep.max()))
+        bins = np.rint(f_keep / s.resolution_hz).astype(int)   # absolute: bin 0 at 0 Hz
+        size = max(self._counts.size, int(bins.max()) + 1)
+        self._counts = np.pad(self._counts, (0, size - self._counts.size))
+        self._sums = np.pad(self._sums, (0, size - self._sums.size))
+        self._counts += np.bincount(bins, minlength=size)
+        self._sums += np.bincount(bins, weights=log_keep, minlength=size)
+
+    def profile(self, previous: DriveProfile | None = None) -> DriveProfile:
+        """The profile of the samples added (`DriveProfile.learn`'s rules), averaged with
+        `previous` over `memory` runs; `ControlError` with fewer than 2 usable samples."""
+        s = self.settings
+        if self._counts.sum() < 2:
+            raise ControlError("drive_amplitude_v: expected at least 2 samples with drive > 0 at "
+                               f"full target, got {int(self._counts.sum())}")
+        df = s.resolution_hz
+        i0, i1 = math.floor(self._f_min / df), math.ceil(self._f_max / df)
         if i1 == i0:
             i1 = i0 + 1
         grid = df * np.arange(i0, i1 + 1)
-        bins = np.rint(f_keep / df).astype(int) - i0
-        counts = np.bincount(bins, minlength=len(grid))
-        sums = np.bincount(bins, weights=log_keep, minlength=len(grid))
+        pad = max(0, i1 + 1 - self._counts.size)
+        counts = np.pad(self._counts, (0, pad))[i0:i1 + 1]
+        sums = np.pad(self._sums, (0, pad))[i0:i1 + 1]
         filled = counts > 0
         log_new = np.interp(grid, grid[filled], sums[filled] / counts[filled])
         log_new = _smooth(log_new, max(1, round(s.smoothing_hz / df)))
@@ -311,8 +354,8 @@ class DriveProfile:
             grid, log_new = full, np.where(inside, (1 - weight) * log_prev + weight * log_run,
                                            log_prev)
             repetitions = previous.repetitions + 1
-        return cls(float(grid[0]), df, tuple(np.exp(log_new).tolist()), float(t.max()),
-                   repetitions)
+        return DriveProfile(float(grid[0]), df, tuple(np.exp(log_new).tolist()),
+                            self.target_max_n, repetitions)
 
 
 class _ProfileFile(StrictModel):

@@ -46,7 +46,6 @@ from rig.stimulus.control import (
     ControlQuality,
     DriveProfile,
     ForceController,
-    LearningConfig,
     control_quality,
 )
 from sim.schema.configfile import KeyProblems, StrictModel
@@ -61,7 +60,6 @@ __all__ = [
     "ExcitationError",
     "TrackingFilter",
     "control_quality",
-    "learn_profile",
     "tracked_amplitude",
 ]
 
@@ -301,29 +299,6 @@ def tracked_amplitude(phase_rad: ArrayLike, signal: ArrayLike, *, periods: int =
     out = np.hypot(a, b)
     out[(lo < ph[0]) | (hi > ph[-1])] = np.nan
     return out
-
-
-def learn_profile(freq_hz: ArrayLike, phase_rad: ArrayLike, force_n: ArrayLike,
-                  drive_amplitude_v: ArrayLike, target_force_n: ArrayLike,
-                  previous: DriveProfile | None = None,
-                  settings: LearningConfig | None = None) -> DriveProfile:
-    """The next repetition's feedforward from one run's recorded channels (`rig.loop.channels`:
-    `chirp_freq_hz`, `chirp_phase_rad`, `force_n`, `drive_amplitude_v`, `target_force_n`):
-    `DriveProfile.learn` with the zero-lag amplitude of the recorded force. Rows before the phase
-    starts rising and after it stops (the loop's ramp to zero keeps the last stimulus values) are
-    left out."""
-    ph = np.asarray(phase_rad, dtype=float)
-    # the ramp rows repeat the last phase, and a chirp from 0 Hz starts with flat-phase rows:
-    # keep the rows from the first rise to the last one
-    rises = np.flatnonzero(np.diff(ph) > 0)
-    begin, end = (int(rises[0]), int(rises[-1]) + 2) if rises.size else (0, ph.size)
-    cut = [np.asarray(a, dtype=float)[begin:end]
-           for a in (freq_hz, force_n, drive_amplitude_v, target_force_n)]
-    f, force, drive, target = cut
-    amplitude = tracked_amplitude(ph[begin:end], force, centered=True)
-    amplitude = np.where(np.isfinite(amplitude), amplitude, 0.0)   # no window at the two ends
-    return DriveProfile.learn(f, drive, target, previous, force_amplitude_n=amplitude,
-                              settings=settings)
 
 
 class Excitation:

@@ -121,11 +121,14 @@ def record_campaign(root: str | Path, scenarios: Sequence[FakeScenario],
                     name: str = "fake", friction_force_n: float | None = None,
                     chirp: ChirpConfig | None = None, cycle_s: float = 2e-3,
                     analysis: Mapping[str, object] | None = None,
-                    noise: tuple[float, float] = (5e-3, 2e-6)) -> dict[str, RunResult]:
+                    noise: tuple[float, float] = (5e-3, 2e-6), identity: str | None = None,
+                    manifest: bool = False) -> dict[str, RunResult]:
     """Record scenarios x levels x repetitions into the campaign folder `root`; run_id -> result.
 
     chirp: default 0-10 Hz in 20 s with 1 s fades; analysis: the campaign's `analysis` section
-    (default band 1-7 Hz, confidence z = 3, resolution 0.5 Hz for these short runs).
+    (default band 1-7 Hz, confidence z = 3, resolution 0.5 Hz for these short runs); identity:
+    the campaign identity in each run's metadata (default `NAME:fake`); manifest: also write the
+    folder's manifest with that identity, as `rig acquire` does.
     """
     chirp = chirp or ChirpConfig(f_start_hz=0.0, f_stop_hz=10.0, duration_s=20.0, fade_in_s=1.0,
                                  fade_out_s=1.0)
@@ -133,12 +136,15 @@ def record_campaign(root: str | Path, scenarios: Sequence[FakeScenario],
                             "resolution_hz": 0.5}
     text = campaign_yaml(name, scenarios, levels_n, repetitions, reference, friction_force_n,
                          chirp, analysis)
-    folder = CampaignFolder(root, f"{name}:fake", lambda _: True)
+    folder = CampaignFolder(root, identity or f"{name}:fake", lambda _: True)
     by_name = {s.name: s for s in scenarios}
     results = {}
-    for i, run in enumerate(plan_runs(list(by_name), levels_n, repetitions)):
+    plan = plan_runs(list(by_name), levels_n, repetitions)
+    for i, run in enumerate(plan):
         results[run.run_id] = _record(folder, run, by_name[run.scenario], i, name, text, chirp,
                                       cycle_s, friction_force_n, noise)
+    if manifest:
+        folder.write_manifest(plan)
     return results
 
 
@@ -155,7 +161,7 @@ def _record(folder: CampaignFolder, run: PlannedRun, scenario: FakeScenario, see
         level_n=run.level_n, repetition=run.repetition, seed=seed,
         friction_force_n=friction_force_n if friction_force_n is not None else float("nan"),
         damaged="unknown" if scenario.damaged is None else "true" if scenario.damaged
-        else "false")
+        else "false", campaign_identity=folder.identity)
     recorder = Recorder(path, config_yaml=text, metadata=metadata.to_attrs())
     return run_once(backend, Excitation(chirp, control, run.level_n, cycle_s), recorder,
                     limits=LIMITS, realtime=False, ramp_s=0.05)

@@ -83,7 +83,10 @@ class RunMetadata:
     id (`safe/L1-1N/rep01`), scenario, level (1-based index, force amplitude Q0 in N), repetition
     (1-based), the plant's seed (-1: not known, a real bus), the friction force for beta (N, NaN:
     not known), the scenario's known damage state, whether the run started from a learned drive
-    profile."""
+    profile, and the identity of the campaign it belongs to (the campaign folder's manifest's
+    `identity`, `rig.manifest.campaign_identity`: name and a digest of the campaign file's text).
+    `campaign_identity` is "" in files written before it was recorded: an unknown identity (the
+    reader accepts them; `rig analyze` then goes by the campaign's name alone)."""
 
     campaign: str
     run_id: str
@@ -95,6 +98,7 @@ class RunMetadata:
     friction_force_n: float = math.nan
     damaged: Truth = "unknown"
     feedforward: bool = False
+    campaign_identity: str = ""
 
     def to_attrs(self) -> dict[str, str | int | float | bool]:
         """The HDF5 attributes (str, int, float, bool)."""
@@ -109,7 +113,7 @@ class RunMetadata:
         for name, kind in (("campaign", str), ("run_id", str), ("scenario", str),
                            ("level_index", int), ("level_n", float), ("repetition", int),
                            ("seed", int), ("friction_force_n", float), ("damaged", str),
-                           ("feedforward", bool)):
+                           ("feedforward", bool), ("campaign_identity", str)):
             if name not in attrs:
                 if name in ("campaign", "run_id", "scenario", "level_index", "level_n",
                             "repetition"):

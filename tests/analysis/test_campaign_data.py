@@ -11,6 +11,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+import yaml
 from scipy import signal
 
 from analysis.campaign_data import (
@@ -105,6 +106,65 @@ def test_bad_runs_are_left_out_with_their_reason(recorded: Path, tmp_path: Path,
     assert record.path == Path("run.h5")
     assert record.label.startswith("run.h5 (run ")
     assert re.search(match, record.reason), record.reason
+
+
+def _craft(path: Path, how: str) -> None:
+    """Write one crafted value into a run file (in place)."""
+    import h5py
+
+    with h5py.File(path, "r+") as f:
+        text = f["start/config_yaml"][()].decode()
+        if how == "repetition":
+            f["start/metadata"].attrs["repetition"] = "x"
+        elif how == "cycle_s":
+            f["start"].attrs["cycle_s"] = "x"
+        elif how == "config_number":
+            del f["start/config_yaml"]
+            f["start/config_yaml"] = 5
+        else:   # a YAML key replaced by another value, e.g. analysis=[1, 2]
+            key, value = how.split("=")
+            data = yaml.safe_load(text)
+            section, _, leaf = key.partition(".")
+            if leaf:
+                data[section][leaf] = yaml.safe_load(value)
+            else:
+                data[section] = yaml.safe_load(value)
+            del f["start/config_yaml"]
+            f["start/config_yaml"] = yaml.safe_dump(data)
+
+
+@pytest.mark.parametrize(("how", "match"), [
+    ("repetition", r"^bad run metadata: metadata\.repetition: expected int, got 'x'$"),
+    ("cycle_s", r"^bad run metadata: start\.cycle_s: expected a number > 0, got 'x'$"),
+    ("analysis=[1, 2]", r"^bad run configuration: analysis: expected a mapping, got \[1, 2\]$"),
+    ("chirp=[1]", r"^bad run configuration: chirp: expected a mapping, got \[1\]$"),
+    ("analysis.band_hz=[a, b]", r"^bad run configuration: analysis\.band_hz: expected a finite "
+                                r"number >= 0, got 'a'$"),
+    ("analysis.confidence=2", r"^bad run configuration: analysis\.confidence: expected 0\.5 < "),
+    ("reference=[safe]", r"^bad run configuration: reference: expected a scenario name"),
+    ("chirp.f_stop_hz=ten", r"^bad run configuration: chirp\.f_stop_hz: expected a finite "),
+    ("config_number", r"^unreadable run file: .*config_yaml: expected text, got int$"),
+])
+def test_a_crafted_run_file_is_left_out_with_the_reason(recorded: Path, tmp_path: Path, how: str,
+                                                        match: str) -> None:
+    path = Path(shutil.copy(recorded / "runs/safe/L1-0.5N/rep02.h5", tmp_path / "run.h5"))
+    _craft(path, how)
+    record = read_record(path, RunSettings(), tmp_path)
+    assert not record.used and record.reason is not None
+    assert re.search(match, record.reason), record.reason
+
+
+def test_any_failure_of_one_run_leaves_that_run_out(recorded: Path, tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    import analysis.campaign_data
+
+    def frf(*args: object, **kwargs: object) -> None:
+        raise ZeroDivisionError("float division by zero")
+
+    monkeypatch.setattr(analysis.campaign_data, "frf_with_coherence", frf)
+    record = read_record(recorded / "runs/safe/L1-0.5N/rep02.h5", RunSettings(), recorded)
+    assert record.reason == ("unreadable run file: ZeroDivisionError: float division by zero")
+    assert record.path == Path("runs/safe/L1-0.5N/rep02.h5")
 
 
 def test_limits_can_be_lifted(recorded: Path, tmp_path: Path, spoil: object) -> None:

@@ -19,9 +19,9 @@ from rig.stimulus.excitation import (
     ExcitationError,
     TrackingFilter,
     control_quality,
-    learn_profile,
     tracked_amplitude,
 )
+from rig.stimulus.learning import learn_profile
 from sim.schema.configfile import ConfigError, parse_model
 
 CYCLE_S = 1e-3
