@@ -3,6 +3,7 @@ recorded through the real loop (rig.testing.campaign)."""
 
 from __future__ import annotations
 
+import html
 import json
 import shutil
 from pathlib import Path
@@ -166,3 +167,91 @@ def test_a_bad_plan_option_exits_2(copy: Path, tmp_path: Path, write: str | None
     assert result.exit_code == EXIT_INPUT, result.output
     assert match in result.stderr
     assert not (copy / "analysis").exists()
+
+
+# -- one campaign per folder, one crafted file -----------------------------------------------------
+
+@pytest.fixture(scope="module")
+def two_campaigns(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """A campaign folder with its manifest (identity fake:fake), and the folder of another run of
+    the same campaign's name with another identity (another seed, another file): 4 repetitions."""
+    base = tmp_path_factory.mktemp("ident")
+    scenarios = [FakeScenario("safe", damaged=False),
+                 FakeScenario("cracked", stiffness_n_per_m=3.6e3, damaged=True)]
+    record_campaign(base / "camp", scenarios, [4.0], 3, friction_force_n=1.0, manifest=True)
+    record_campaign(base / "other", scenarios[:1], [4.0], 4, friction_force_n=1.0,
+                    identity="fake:0123456789abcdef")
+    return base / "camp", base / "other"
+
+
+@pytest.fixture
+def mixed(two_campaigns: tuple[Path, Path], tmp_path: Path) -> Path:
+    """The campaign folder with the other campaign's rep04 copied in."""
+    camp, other = two_campaigns
+    root = Path(shutil.copytree(camp, tmp_path / "camp"))
+    shutil.copy(other / "runs/safe/L1-4N/rep04.h5", root / "runs/safe/L1-4N/rep04.h5")
+    return root
+
+
+FOREIGN = ("runs/safe/L1-4N/rep04.h5 (run safe/L1-4N/rep04): left out: of another campaign: "
+           "'fake:0123456789abcdef', the folder's manifest is of 'fake:fake' (--include-foreign "
+           "uses it)")
+
+
+def test_a_run_of_another_campaign_is_left_out_and_named(mixed: Path, tmp_path: Path) -> None:
+    result = run(str(mixed), "--json", str(tmp_path / "s.json"))
+    assert result.exit_code == EXIT_PARTIAL, result.output
+    assert f"problem: {FOREIGN}" in result.stderr
+    assert "6 of 7 runs used" in result.stdout and "DETECTED" in result.stdout
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["partial"] is True and FOREIGN in summary["problems"]
+    runs = {r["file"]: r for r in summary["runs"]}
+    assert runs["runs/safe/L1-4N/rep04.h5"]["campaign_identity"] == "fake:0123456789abcdef"
+    assert runs["runs/safe/L1-4N/rep01.h5"]["campaign_identity"] == "fake:fake"
+
+
+def test_include_foreign_uses_it_with_a_note(mixed: Path, tmp_path: Path) -> None:
+    result = run(str(mixed), "--include-foreign", "--json", str(tmp_path / "s.json"))
+    assert result.exit_code == 0, result.output
+    note = ("runs/safe/L1-4N/rep04.h5 (run safe/L1-4N/rep04): of another campaign: "
+            "'fake:0123456789abcdef', the folder's manifest is of 'fake:fake': included "
+            "(--include-foreign)")
+    assert f"note: {note}" in result.stderr and "7 of 7 runs used" in result.stdout
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["partial"] is False and summary["notes"] == [note]
+    assert html.escape(note) in (mixed / "analysis/report.html").read_text()
+
+
+def test_runs_without_an_identity_go_by_the_campaign_name(mixed: Path) -> None:
+    # files written before run files recorded their campaign's identity
+    import h5py
+
+    for path in (mixed / "runs").rglob("*.h5"):
+        with h5py.File(path, "r+") as f:
+            del f["start/metadata"].attrs["campaign_identity"]
+            if path.name == "rep04.h5":
+                f["start/metadata"].attrs["campaign"] = "another"
+    result = run(str(mixed))
+    assert result.exit_code == EXIT_PARTIAL, result.output
+    assert ("left out: of another campaign: 'another' (identity unknown), the folder's manifest "
+            "is of 'fake:fake'") in result.stderr
+    assert ("warning: 6 run(s) without a campaign identity (written before rig recorded it): "
+            "taken as of the folder's campaign by their name") in result.stderr
+    assert "6 of 7 runs used" in result.stdout
+
+
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_one_crafted_run_file_leaves_only_itself_out(copy: Path, workers: str) -> None:
+    import h5py
+    import yaml
+
+    path = copy / "runs/cracked/L1-4N/rep02.h5"
+    with h5py.File(path, "r+") as f:
+        data = yaml.safe_load(f["start/config_yaml"][()].decode())
+        del f["start/config_yaml"]
+        f["start/config_yaml"] = yaml.safe_dump({**data, "analysis": [1, 2]})
+    result = RUNNER.invoke(app, ["analyze", str(copy), "--workers", workers])
+    assert result.exit_code == EXIT_PARTIAL, result.output
+    assert ("problem: runs/cracked/L1-4N/rep02.h5 (run cracked/L1-4N/rep02): left out: bad run "
+            "configuration: analysis: expected a mapping, got [1, 2]") in result.stderr
+    assert "5 of 6 runs used" in result.stdout and "DETECTED" in result.stdout
