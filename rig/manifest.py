@@ -32,7 +32,7 @@ from pathlib import Path
 from sim.schema.runfile import ASIDE, RUNS
 
 __all__ = ["ANALYSIS", "RESERVED", "CampaignFolder", "FolderError", "PlannedRun",
-           "check_plan_folder", "plan_runs"]
+           "check_plan_folder", "plan_runs", "read_identity"]
 
 MANIFEST = "manifest.json"
 PLAN = "plan.json"   # analysis.planned.PLAN_FILE: a folder holding only it takes its campaign
@@ -79,7 +79,8 @@ def plan_runs(scenarios: Iterable[str], levels_n: Iterable[float], repetitions: 
 
 
 def campaign_identity(name: str, config_yaml: str) -> str:
-    """A digest of the resolved configuration: the same campaign has the same identity."""
+    """`name:digest`, the digest the first 16 hex digits of the SHA-256 of the campaign file's
+    text: the same campaign has the same identity (kept in the manifest and in every run file)."""
     return f"{name}:{hashlib.sha256(config_yaml.encode()).hexdigest()[:16]}"
 
 
@@ -195,6 +196,21 @@ def _holder(fd: int) -> str:
         return f"PID {who['pid']} on {who['host']}, since {who['started_utc']}"
     except (OSError, ValueError, KeyError, TypeError):
         return "PID unknown: the lock file is being written"
+
+
+def read_identity(root: Path) -> str | None:
+    """The campaign identity in `root`'s manifest; None without a manifest; `FolderError` for a
+    manifest that cannot be read or names none."""
+    manifest = root / MANIFEST
+    if not manifest.is_file():
+        return None
+    try:
+        identity = json.loads(manifest.read_text()).get("identity")
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError) as exc:
+        raise FolderError(f"{manifest}: unreadable manifest ({exc})") from None
+    if not isinstance(identity, str):
+        raise FolderError(f"{manifest}: identity: expected text, got {identity!r}")
+    return identity
 
 
 def check_plan_folder(root: Path, name: str) -> None:
