@@ -3,8 +3,9 @@
 `write_html(result, path)`: one file, figures embedded as PNG data URIs (no other file, no network),
 sections: status and problems, decisions (table and error figure), with a plan (`analysis.planned`)
 the predicted beside the measured decisions and their agreement, FRFs per scenario (Fig. 15 of
-the paper: safe against damaged with the +-sigma band), coherence, control and data quality per run,
-settings, configuration and software versions.
+the paper: safe against damaged with the +-sigma band), modes per level (frequency and damping
+ratio against Q0 and beta), coherence, control and data quality per run, settings, configuration
+and software versions.
 
 `summary(result)` (what `write_json` writes; NaN becomes null):
 - `detections`: [{scenario, level_n (N), beta, error, threshold, detected, repetitions,
@@ -12,6 +13,9 @@ settings, configuration and software versions.
 - `frfs`: {scenario: {level ("5" for 5 N): {frequency (Hz), magnitude (|mean|, m/N), phase (rad),
   coherence, spread (std over repetitions, in `spread_kind` units), repetitions, run_ids,
   left_out}}};
+- `modes`: [{scenario, level_n (N), beta, frequency_hz, damping_ratio, frequency_sigma_hz,
+  damping_sigma, method, repetitions, fit_band_hz, peak_hz, misfit}], one per scenario, level and
+  resonance in the band (`analysis.modes`);
 - `false_alarm_tests`, `confusion` (null unless every scenario's truth is known), `runs` (data
   quality per run), `problems`, `partial`, `settings`, `software`, `units`;
 - `plan` (null without one): {file, seeds, compared, agree, warnings, rows: [{scenario, level_n,
@@ -39,7 +43,9 @@ from analysis.study import StudyResult
 __all__ = ["summary", "write_html", "write_json"]
 
 UNITS = {"frequency": "Hz", "magnitude": "m/N", "phase": "rad", "level_n": "N", "beta": "1",
-         "error": "1", "threshold": "1", "error_eq27": "m/N (dB for spread 'db')"}
+         "error": "1", "threshold": "1", "error_eq27": "m/N (dB for spread 'db')",
+         "frequency_hz": "Hz", "damping_ratio": "1", "frequency_sigma_hz": "Hz",
+         "damping_sigma": "1", "fit_band_hz": "Hz", "peak_hz": "Hz", "misfit": "1"}
 
 
 def summary(result: StudyResult, plan: PlanComparison | None = None) -> dict[str, Any]:
@@ -49,6 +55,7 @@ def summary(result: StudyResult, plan: PlanComparison | None = None) -> dict[str
         "problems": [str(p) for p in result.problems],
         "detections": [asdict(d) for d in result.detections],
         "false_alarm_tests": [asdict(d) for d in result.false_alarm_tests],
+        "modes": [asdict(m) for m in result.modes],
         "confusion": result.confusion,
         "truth": result.truth,
         "frfs": {s: {f"{q:g}": _level_json(level) for q, level in levels.items()}
@@ -143,6 +150,8 @@ def render_html(result: StudyResult, plan: PlanComparison | None = None) -> str:
     for scenario in result.levels:
         parts += [f"<h3>{_e(scenario)}</h3>", _figure(figures.frf_figure(result, scenario),
                                                       f"FRF of {scenario}")]
+    if result.modes:
+        parts += ["<h2>Modes per level</h2>", _figure(figures.modes_figure(result), "modes")]
     if result.levels:
         parts += ["<h2>Coherence</h2>", _figure(figures.coherence_figure(result), "coherence")]
     parts += ["<h2>Control and data quality per run</h2>"]

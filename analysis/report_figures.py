@@ -18,7 +18,8 @@ from numpy.typing import NDArray
 from analysis.damage import Detection, LevelFrf
 from analysis.study import StudyResult
 
-__all__ = ["coherence_figure", "control_figure", "error_figure", "frf_figure", "png_data_uri"]
+__all__ = ["coherence_figure", "control_figure", "error_figure", "frf_figure", "modes_figure",
+           "png_data_uri"]
 
 SAFE_COLOR, DAMAGED_COLOR = "#1f77b4", "#d62728"
 
@@ -147,6 +148,44 @@ def error_figure(result: StudyResult, predicted: list[Detection] | None = None) 
     if not betas:
         by_beta.text(0.5, 0.5, "friction force unknown:\npass --friction-force", ha="center",
                      transform=by_beta.transAxes)
+    return fig
+
+
+def modes_figure(result: StudyResult) -> Figure:
+    """Each resonance's natural frequency (Hz) and damping ratio (1) of `result.modes` against the
+    level Q0 (N) and the friction ratio beta (log axis), one colour per scenario, error bars +-1
+    sigma over the repetitions; hollow markers where the fit's misfit exceeds 10 % (the FRF is no
+    linear mode there)."""
+    fig = Figure(figsize=(10, 5.6), layout="constrained")
+    axes = fig.subplots(2, 2, sharex="col")
+    for i, scenario in enumerate(dict.fromkeys(m.scenario for m in result.modes)):
+        mine = [m for m in result.modes if m.scenario == scenario]
+        color = SAFE_COLOR if scenario == result.reference else f"C{i + 1}"
+        for column, x in enumerate(([m.level_n for m in mine],
+                                    [math.nan if m.beta is None else m.beta for m in mine])):
+            for row, (y, err) in enumerate((
+                    ([m.frequency_hz for m in mine], [m.frequency_sigma_hz for m in mine]),
+                    ([m.damping_ratio for m in mine], [m.damping_sigma for m in mine]))):
+                ax = axes[row, column]
+                ax.errorbar(x, y, yerr=np.nan_to_num(err), linestyle="none", color=color,
+                            capsize=3, label=scenario if row == column == 0 else None)
+                for xi, yi, m in zip(x, y, mine, strict=True):
+                    ax.plot([xi], [yi], marker="o", linestyle="none", markeredgecolor=color,
+                            markerfacecolor=color if m.misfit <= 0.1 else "white")
+    for column, name in enumerate(("force level Q0 (N)", "friction ratio beta = F / Q0")):
+        axes[1, column].set_xlabel(name)
+        axes[0, column].set_ylabel("natural frequency (Hz)")
+        axes[1, column].set_ylabel("damping ratio")
+        for ax in axes[:, column]:
+            ax.grid(alpha=0.3)
+    if any(m.beta is not None and m.beta > 0 for m in result.modes):
+        axes[0, 1].set_xscale("log")
+    else:
+        axes[0, 1].text(0.5, 0.5, "friction force unknown:\npass --friction-force", ha="center",
+                        transform=axes[0, 1].transAxes)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(f"Resonances in {result.band_hz[0]:g}-{result.band_hz[1]:g} Hz per level: "
+                 "fit of the mean FRF, +-sigma over repetitions")
     return fig
 
 

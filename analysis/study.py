@@ -13,6 +13,8 @@ Steps (each problem becomes a `Problem` naming the file and run, and the rest go
    27), beta = friction force / Q0 where the force is known (`friction_force_n`, else the runs').
 4. Per reference level with >= 4 runs: `false_alarm_split` (a detection there is a false alarm);
    where every scenario's truth is known (`damaged` metadata), the confusion table.
+5. Per scenario and level: `analysis.modes.level_modes`, each resonance in the band with its
+   frequency and damping ratio and their spread over the repetitions (`StudyResult.modes`).
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from analysis.damage import (
     z_threshold,
 )
 from analysis.defaults import DEFAULT_BAND_HZ, DEFAULT_CONFIDENCE, DEFAULT_REFERENCE
+from analysis.modes import LevelMode, level_modes
 
 __all__ = ["Problem", "StudyOptions", "StudyResult", "analyze"]
 
@@ -77,7 +80,8 @@ class Problem:
 
 @dataclass(frozen=True)
 class StudyResult:
-    """What `rig analyze` reports. levels: scenario -> level_n (N) -> LevelFrf; band_hz (Hz)."""
+    """What `rig analyze` reports. levels: scenario -> level_n (N) -> LevelFrf; band_hz (Hz);
+    modes: per scenario and level, each resonance fitted (`analysis.modes`)."""
 
     root: Path
     reference: str
@@ -95,6 +99,7 @@ class StudyResult:
     problems: list[Problem] = field(default_factory=list)
     software: dict[str, str] = field(default_factory=dict)
     config_yaml: str = ""
+    modes: list[LevelMode] = field(default_factory=list)
 
     @property
     def partial(self) -> bool:
@@ -133,6 +138,7 @@ def analyze(data: CampaignData, options: StudyOptions = StudyOptions()) -> Study
         threshold=z_threshold(confidence), fs_hz=fs_hz, options=options, levels=levels,
         detections=detections, false_alarm_tests=splits, confusion=table, truth=truth,
         runs=runs, problems=problems, software=_software(runs),
+        modes=_modes(levels, used, friction, band),
         config_yaml=next((r.config_yaml for r in runs if r.scenario == reference and r.used),
                          next((r.config_yaml for r in runs if r.config_yaml), "")))
 
@@ -208,6 +214,22 @@ def _detections(levels: Mapping[str, Mapping[float, LevelFrf]],
             except DamageError as exc:
                 problems.append(Problem(where, f"{scenario} at {level_n:g} N: no decision: {exc}"))
     return detections
+
+
+def _modes(levels: Mapping[str, Mapping[float, LevelFrf]],
+           used: Mapping[str, Mapping[float, list[RunRecord]]],
+           friction: Mapping[str, Mapping[float, float | None]],
+           band: tuple[float, float]) -> list[LevelMode]:
+    """`level_modes` of every scenario and level, on the level's runs, beta = F / Q0."""
+    rows = []
+    for scenario, by_level in levels.items():
+        for level_n, level in by_level.items():
+            force = friction[scenario][level_n]
+            estimates = [r.estimate for r in used[scenario][level_n]
+                         if r.estimate is not None and r.run_id in level.run_ids]
+            rows += level_modes(level, estimates, scenario=scenario, level_n=level_n,
+                                beta=None if force is None else force / level_n, band_hz=band)
+    return rows
 
 
 def _false_alarms(by_level: Mapping[float, list[RunRecord]], reference: str,
