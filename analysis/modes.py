@@ -38,12 +38,13 @@ Resonances (`find_resonances`): the local maxima of |H| (dB) with a prominence o
 `prominence_db` (scipy.signal.find_peaks) whose peak lies in the analysis band; each one's fit
 band reaches on both sides to the first bin below half the peak's |H| (-6 dB: +-sqrt(3) zeta f_n
 for a light SDOF) but not past the lowest bin between it and the next resonance, with at least
-`MIN_SIDE_BINS` bins on each side; given a coherence, a resonance whose fit band has a bin below
-`min_coherence` is not fitted (at low force the noise makes peaks of its own). At a scenario and
-level (`level_modes`), the resonances are found on the mean FRF over the repetitions, which is
-fitted for `frequency_hz` and `damping_ratio`; each repetition's FRF is fitted in the same band,
-and the spread is the sample standard deviation (ddof = 1) of those per-run values (NaN with
-fewer than 2 runs fitted). See docs/frf-and-damage.md,
+`MIN_SIDE_BINS` bins on each side; given a coherence, a resonance whose fit band's median
+coherence is below `min_coherence` is not fitted (at low force the noise makes peaks of its own;
+the median, because Welch on a chirp dips the coherence at a sharp resonance without any noise).
+At a scenario and level (`level_modes`), the resonances are found on the mean FRF over the
+repetitions, which is fitted for `frequency_hz` and `damping_ratio`; each repetition's FRF is
+fitted in the same band, and the spread is the sample standard deviation (ddof = 1) of those
+per-run values (NaN with fewer than 2 runs fitted). See docs/frf-and-damage.md,
 "Modal quantities", for what the Welch estimate on a chirp does to the damping.
 """
 
@@ -70,7 +71,7 @@ PROMINENCE_DB = 3.0
 MIN_SIDE_BINS = 3
 """Fewest bins of a fit band on each side of its peak."""
 MIN_COHERENCE = 0.9
-"""Fewest coherence anywhere in a fit band, where a coherence is given (H1 within ~1 dB above)."""
+"""Lowest median coherence over a fit band, where a coherence is given (H1 within ~1 dB above)."""
 HALF_AMPLITUDE = 0.5
 """A fit band ends at the first bin below this fraction of the peak's |H| (-6 dB)."""
 MAX_ITERATIONS = 50
@@ -134,7 +135,8 @@ def find_resonances(f_hz: ArrayLike, h: ArrayLike, band_hz: tuple[float, float],
                     prominence_db: float = PROMINENCE_DB, coherence: ArrayLike | None = None,
                     min_coherence: float = MIN_COHERENCE) -> list[Resonance]:
     """The resonances of |h| whose peak lies in `band_hz` (Hz), ascending (module docstring);
-    with `coherence` (1, on f_hz), only those whose fit band's coherence is >= min_coherence."""
+    with `coherence` (1, on f_hz), only those whose fit band's median coherence is >=
+    min_coherence."""
     f, h = _frf(f_hz, h)
     gamma2 = None if coherence is None else np.asarray(coherence, dtype=float)
     if gamma2 is not None and gamma2.shape != f.shape:
@@ -156,7 +158,7 @@ def find_resonances(f_hz: ArrayLike, h: ArrayLike, band_hz: tuple[float, float],
         hi = _first(low[peak + 1:right + 1], right - peak, peak, +1)
         lo = max(0, min(lo, peak - MIN_SIDE_BINS))
         hi = min(len(f) - 1, max(hi, peak + MIN_SIDE_BINS))
-        if gamma2 is None or np.min(gamma2[lo:hi + 1]) >= min_coherence:
+        if gamma2 is None or np.median(gamma2[lo:hi + 1]) >= min_coherence:
             found.append(Resonance(float(f[peak]), (float(f[lo]), float(f[hi]))))
     return found
 

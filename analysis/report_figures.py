@@ -13,6 +13,7 @@ import math
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from matplotlib.ticker import NullFormatter
 from numpy.typing import NDArray
 
 from analysis.damage import Detection, LevelFrf
@@ -180,6 +181,7 @@ def modes_figure(result: StudyResult) -> Figure:
             ax.grid(alpha=0.3)
     if any(m.beta is not None and m.beta > 0 for m in result.modes):
         axes[0, 1].set_xscale("log")
+        axes[1, 1].xaxis.set_minor_formatter(NullFormatter())  # overlapping labels otherwise
     else:
         axes[0, 1].text(0.5, 0.5, "friction force unknown:\npass --friction-force", ha="center",
                         transform=axes[0, 1].transAxes)
