@@ -70,8 +70,9 @@ PROMINENCE_DB = 3.0
 """Default prominence of a resonance's peak of |H|, dB."""
 MIN_SIDE_BINS = 3
 """Fewest bins of a fit band on each side of its peak."""
-MIN_COHERENCE = 0.9
-"""Lowest median coherence over a fit band, where a coherence is given (H1 within ~1 dB above)."""
+MIN_COHERENCE = 0.85
+"""Lowest median coherence over a fit band, where a coherence is given: measured, the demo's noise
+peaks at 1 N have 0.51 and 0.83, resonances of linear plants under a fast chirp 0.86 and more."""
 HALF_AMPLITUDE = 0.5
 """A fit band ends at the first bin below this fraction of the peak's |H| (-6 dB)."""
 MAX_ITERATIONS = 50
