@@ -64,12 +64,12 @@ def test_nan_becomes_null(result: StudyResult) -> None:
 
 def test_html_is_self_contained_and_has_every_section(page: str) -> None:
     sources = re.findall(r"(?:src|href)='([^']*)'", page)
-    assert len(sources) == 5  # error, FRF x 2 scenarios, coherence, control
+    assert len(sources) == 6  # error, FRF x 2 scenarios, modes, coherence, control
     assert all(s.startswith("data:image/png;base64,") for s in sources)
     for s in sources:
         assert base64.b64decode(s.split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"
     for text in ("Complete result", "DETECTED", "not detected", "False-alarm tests",
-                 "Against the known truth", "FRFs per scenario", "Coherence",
+                 "Against the known truth", "FRFs per scenario", "Modes per level", "Coherence",
                  "Control and data quality per run", "lateness p99", "lost frames",
                  "Software", "analysis_rig", "Configuration (reference run)", "reference: safe",
                  "bolt/L2-5N/rep06"):
