@@ -3,31 +3,39 @@
 Every run of a campaign is in one recording (docs/live-view.md has the table):
 
     runs/<run id>/                      the run's own subtree (run id as safe/L3-5N/rep01)
-        signals/{drive_v, force_n, displacement_m}      Scalars, every row, SI
+        signals/{drive_v, force_n}                       Scalars, every row, SI
+        signals/displacement_mm                          Scalars, every row, mm
         chirp/freq_hz                                    Scalars, Hz
         force_amplitude/{measured_db, target_db}         Scalars, dB re 1 N
         progress                                         Scalars, fraction of the sweep (1)
         events                                           TextLog
-    frf/live/{magnitude_db, phase_deg}/<run id>          BarChart over frequency, growing
-    frf/welch/{magnitude_db, phase_deg, coherence}/<run id>   BarChart, static, at the run's end
+    frf/live/{magnitude_db, phase_deg}/<run id>          LineStrips2D, a piece per block
+    frf/welch/{magnitude_db, phase_deg, coherence}/<run id>   LineStrips2D, static, at the end
+        .../<run id>/axes, .../<run id>/legend           the plot's grid, ticks, legend entry
+    frf/reference/magnitude_db/L<i>                      the reference scenario's mean, static
 
-The FRFs are grouped by quantity, not by run, because a view's contents select subtrees: the FRF
-views show every run's curve (levels overlaid in their colours) with `frf/live/magnitude_db/**`.
-Temporal data is on the timeline `time`: seconds since the run's start (integer nanoseconds).
+The FRF plots are x-y plots drawn in 2-D views (`rig.live.plot`). They are grouped by quantity, not
+by run, because a view's contents select subtrees: a view shows every run of the followed run's
+scenario (`frf/live/magnitude_db/<scenario>/**`, levels in their colours) and the reference's
+means. Temporal data is on the timeline `time`: seconds since the run's start (integer ns); the FRF
+views show the whole timeline, so a curve is there whatever the time cursor.
 """
 
 from __future__ import annotations
 
 import rerun.blueprint as rrb
 
-__all__ = ["ENTITIES", "TIMELINE", "blueprint", "entity_path", "level_color", "run_path"]
+from rig.live.plot import bounds
+
+__all__ = ["ENTITIES", "TIMELINE", "blueprint", "entity_path", "level_color", "reference_path",
+           "run_path"]
 
 TIMELINE = "time"
 
 ENTITIES: dict[str, str] = {
     "drive": "runs/{run}/signals/drive_v",
     "force": "runs/{run}/signals/force_n",
-    "displacement": "runs/{run}/signals/displacement_m",
+    "displacement": "runs/{run}/signals/displacement_mm",
     "chirp_freq": "runs/{run}/chirp/freq_hz",
     "amplitude": "runs/{run}/force_amplitude/measured_db",
     "target": "runs/{run}/force_amplitude/target_db",
@@ -55,34 +63,53 @@ def entity_path(key: str, run_id: str) -> str:
     return ENTITIES[key].format(run=run_id.strip("/"))
 
 
+def reference_path(level_index: int) -> str:
+    """The entity of the reference scenario's mean magnitude at a level (1-based index)."""
+    return f"frf/reference/magnitude_db/L{level_index}"
+
+
 def level_color(level_index: int) -> tuple[int, int, int]:
     """The colour of a level (1-based index) in the FRF overlays; ten colours, then repeated."""
     return _PALETTE[(max(level_index, 1) - 1) % len(_PALETTE)]
 
 
 def blueprint(current_run_id: str) -> rrb.Blueprint:
-    """The operator's layout, following the run `current_run_id`: its time series on the left,
-    its events on the right, the FRFs of every run below (levels in their colours)."""
+    """The operator's layout, following the run `current_run_id` (its name in the panels' titles):
+    its time series and events on top, the FRF plots of its scenario below (levels in their
+    colours, the reference's means wide and faint)."""
     run = run_path(current_run_id)
+    scenario = current_run_id.strip("/").split("/")[0]
+    whole = rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
+                                 end=rrb.TimeRangeBoundary.infinite())
 
     def series(name: str, *keys: str) -> rrb.TimeSeriesView:
         return rrb.TimeSeriesView(name=name, origin=run, contents=[
             f"+ {entity_path(k, current_run_id)}" for k in keys])
 
-    def frf(name: str, key: str) -> rrb.BarChartView:
-        return rrb.BarChartView(name=name, origin=ENTITIES[key].removesuffix("/{run}"))
+    def frf(name: str, key: str, reference: bool = False) -> rrb.Spatial2DView:
+        base = ENTITIES[key].removesuffix("/{run}")
+        contents = [f"+ {base}/{scenario}/**"]
+        if reference:
+            contents.append(f"+ {reference_path(1).rsplit('/', 1)[0]}/**")
+        x_range, y_range = bounds(base.rsplit("/", 1)[1])
+        return rrb.Spatial2DView(name=f"{name} · {scenario}", origin="/", contents=contents,
+                                 time_ranges=whole, visual_bounds=rrb.VisualBounds2D(
+                                     x_range=x_range, y_range=y_range))
 
-    signals = rrb.Vertical(series("Drive (V)", "drive"), series("Force (N)", "force"),
-                           series("Displacement (m)", "displacement"), name="Signals")
-    control = rrb.Vertical(series("Chirp frequency (Hz)", "chirp_freq"),
+    signals = rrb.Vertical(series(f"Drive (V) · {current_run_id}", "drive"),
+                           series("Force (N)", "force"),
+                           series("Displacement (mm)", "displacement"), name="Signals")
+    control = rrb.Vertical(series(f"Chirp frequency (Hz) · {current_run_id}", "chirp_freq"),
                            series("Force amplitude vs target (dB re 1 N)", "amplitude", "target"),
                            series("Progress (fraction of the sweep)", "progress"), name="Control")
-    events = rrb.TextLogView(name="Events", origin=entity_path("events", current_run_id))
-    frfs = rrb.Horizontal(frf("Live FRF magnitude (dB re 1 m/N)", "live_magnitude"),
-                          frf("Live FRF phase (deg)", "live_phase"),
-                          frf("Welch FRF magnitude (dB re 1 m/N)", "welch_magnitude"),
-                          frf("Welch coherence (1)", "welch_coherence"), name="FRF")
+    events = rrb.TextLogView(name=f"Events · {current_run_id}",
+                             origin=entity_path("events", current_run_id))
+    live = rrb.Vertical(frf("Live FRF |H| (dB re 1 m/N) vs Hz", "live_magnitude", True),
+                        frf("Live FRF phase (deg) vs Hz", "live_phase"), name="Live FRF")
+    welch = rrb.Vertical(frf("Welch FRF |H| (dB re 1 m/N) vs Hz", "welch_magnitude", True),
+                         frf("Welch coherence (1) vs Hz", "welch_coherence"), name="Welch FRF")
     top = rrb.Horizontal(signals, control, events, column_shares=[2, 2, 1.2])
-    return rrb.Blueprint(rrb.Vertical(top, frfs, row_shares=[3, 2]),
+    return rrb.Blueprint(rrb.Vertical(top, rrb.Horizontal(live, welch), row_shares=[2, 3]),
+                         rrb.BlueprintPanel(state="collapsed"),
                          rrb.TimePanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
                          auto_views=False)

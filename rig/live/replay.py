@@ -15,7 +15,7 @@ import yaml
 
 from analysis.dataset import Run, RunFileError, read_run
 from rig.live.stream import Streamer
-from rig.live.wire import LiveTarget, RunLabel
+from rig.live.wire import LiveTarget, RunLabel, campaign_facts
 from rig.stimulus.excitation import ChirpConfig
 from sim.schema.runfile import run_files
 
@@ -38,21 +38,24 @@ def replay_files(path: str | Path) -> list[Path]:
 
 
 def label_of(run: Run) -> RunLabel:
-    """The run's label from its campaign metadata (a run without one: its file's stem) and
-    the sweep length from its configuration's `chirp` section (else the run's length)."""
+    """The run's label from its campaign metadata (a run without one: its file's stem), the
+    sweep length from its configuration's `chirp` section (else the run's length), and the
+    band, reference and repetitions of its configuration (`campaign_facts`)."""
     try:
         meta = run.run_metadata()
         run_id, level_index, level_n = meta.run_id, meta.level_index, meta.level_n
     except RunFileError:
         run_id, level_index, level_n = run.path.stem, 1, math.nan
     try:
-        chirp = (yaml.safe_load(run.config_yaml) or {}).get("chirp")
+        config = yaml.safe_load(run.config_yaml) or {}
+        chirp = config.get("chirp")
         sweep_s = ChirpConfig.model_validate(chirp).total_s if isinstance(chirp, dict) else None
     except (yaml.YAMLError, ValueError, AttributeError):
-        sweep_s = None
+        config, sweep_s = {}, None
     if sweep_s is None:
         sweep_s = len(run.samples) * run.cycle_s
-    return RunLabel(run_id, level_index, level_n, sweep_s, str(run.path))
+    return RunLabel(run_id, level_index, level_n, sweep_s, str(run.path),
+                    **campaign_facts(config))
 
 
 def replay(paths: Sequence[Path], target: LiveTarget) -> int:

@@ -37,11 +37,20 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from analysis.dataset import RunFileError, read_run
+from analysis.damage import DamageError, combine_repetitions
+from analysis.dataset import RunFileError, is_complete, read_run
 from analysis.defaults import DEFAULT_RESOLUTION_HZ
 from analysis.frf import FrfError, FrfEstimate, frf_with_coherence
-from rig.live.blueprint import TIMELINE, blueprint, entity_path, level_color, run_path
+from rig.live.blueprint import (
+    TIMELINE,
+    blueprint,
+    entity_path,
+    level_color,
+    reference_path,
+    run_path,
+)
 from rig.live.frf import LiveFrf
+from rig.live.plot import Frame, axes, legend, strips
 from rig.live.wire import FLUSH_TIMEOUT_S, LiveTarget, RunLabel, reachable, read_frame
 from rig.loop.channels import CHANNELS, COLUMN
 
@@ -89,6 +98,8 @@ class Streamer:
         self._next_decile = 1
         self._next_check = 0.0
         self._frf: LiveFrf | None = None
+        self._frame = Frame(*label.band_hz)
+        self._drawn: set[str] = set()  # the plots whose axes and legend entry are logged
 
     def open(self, cycle_s: float, text: str) -> None:
         """Create the stream to the hub, send the blueprint (following this run) and the start."""
@@ -176,9 +187,9 @@ class Streamer:
         """Every row of drive, force, displacement, chirp frequency; the force amplitude and its
         target in dB where they are > 0."""
         times = _durations(t)
-        for entity, col in (("drive", _DRIVE), ("force", _FORCE), ("displacement", _DISP),
-                            ("chirp_freq", _FREQ)):
+        for entity, col in (("drive", _DRIVE), ("force", _FORCE), ("chirp_freq", _FREQ)):
             self._send(entity, times, rr.Scalars.columns(scalars=rows[:, col]))
+        self._send("displacement", times, rr.Scalars.columns(scalars=rows[:, _DISP] * 1e3))
         for entity, col in (("amplitude", _AMP), ("target", _TARGET)):
             keep = rows[:, col] > 0
             if keep.any():
@@ -206,16 +217,20 @@ class Streamer:
                                f"{rows[-1, _AMP]:.3g} N of {rows[-1, _TARGET]:.3g} N)", "INFO")
 
     def _live_frf(self, rows: np.ndarray, t: np.ndarray) -> None:
-        """New FRF points: the whole curve so far, at the time of the block's last row."""
+        """New FRF points: the curve's new piece (from the last point drawn), at the time of the
+        block's last row."""
         assert self._frf is not None and self._stream is not None
-        if not self._frf.add(rows[:, _PHASE], rows[:, _FREQ], rows[:, _FORCE], rows[:, _DISP]):
+        added = self._frf.add(rows[:, _PHASE], rows[:, _FREQ], rows[:, _FORCE], rows[:, _DISP])
+        if not added:
             return
+        f_hz, h = self._frf.f_hz[-(added + 1):], self._frf.h[-(added + 1):]
         self._stream.set_time(TIMELINE, duration=_durations(t[-1:])[0])
-        self._bars("live_magnitude", "live_phase", None, self._frf.f_hz, self._frf.h, None,
-                   static=False)
+        self._curve("live_magnitude", "magnitude_db", f_hz, _db(h), static=False)
+        self._curve("live_phase", "phase_deg", f_hz, np.degrees(np.angle(h)), static=False)
 
     def _welch_frf(self, t_end: float) -> None:
-        """The Welch FRF of the run file (`welch_frf`), whatever rows the view got."""
+        """The Welch FRF of the run file (`welch_frf`), whatever rows the view got; the
+        reference scenario's mean after its last repetition of a level."""
         if not self.label.run_file:
             self._event(t_end, "no Welch FRF here: no run file given", "WARN")
             return
@@ -224,22 +239,62 @@ class Streamer:
         except (FrfError, RunFileError, OSError) as exc:
             self._event(t_end, f"no Welch FRF for this run: {exc}", "WARN")
             return
-        self._bars("welch_magnitude", "welch_phase", "welch_coherence", est.f_hz, est.h,
-                   est.coherence, static=True)
+        self._curve("welch_magnitude", "magnitude_db", est.f_hz, _db(est.h), static=True)
+        self._curve("welch_phase", "phase_deg", est.f_hz, np.degrees(np.angle(est.h)),
+                    static=True)
+        self._curve("welch_coherence", "coherence", est.f_hz, est.coherence, static=True)
+        label = self.label
+        if label.scenario == label.reference and label.repetition >= label.repetitions > 0:
+            self._reference_mean(t_end, est)
 
-    def _bars(self, magnitude: str, phase: str, coherence: str | None, f_hz: np.ndarray,
-              h: np.ndarray, gamma2: np.ndarray | None, *, static: bool) -> None:
-        """Magnitude (dB re 1 m/N), phase (deg) and coherence as bar charts over frequency."""
+    def _reference_mean(self, t_end: float, est: FrfEstimate) -> None:
+        """The complex mean of the Welch FRFs of the level's complete reference runs (this run's
+        folder, `analysis.damage.combine_repetitions`), static, wide and faint in the level's
+        colour."""
         assert self._stream is not None
+        here = Path(self.label.run_file)
+        estimates = {here.stem: est}
+        try:
+            for path in sorted(here.parent.glob("rep*.h5")):
+                if path != here and is_complete(path):
+                    estimates[path.stem] = welch_frf(path)
+            mean = combine_repetitions(estimates)
+        except (FrfError, RunFileError, OSError, DamageError) as exc:
+            self._event(t_end, f"no mean of the reference at this level: {exc}", "WARN")
+            return
+        color = (*level_color(self.label.level_index), 110)
+        pieces = strips(self._frame, "magnitude_db", mean.f_hz, _db(mean.mean))
+        entity = reference_path(self.label.level_index)
+        self._stream.log(entity, rr.LineStrips2D(pieces, colors=[color],
+                                                 radii=rr.Radius.ui_points(3.5)), static=True)
+        self._stream.log(f"{entity}/legend", legend(
+            "magnitude_db", -1, f"wide: mean of {self.label.reference}", (200, 200, 200)),
+            static=True)
+        self._event(t_end, f"mean of {self.label.reference} at level {self.label.level_index}: "
+                           f"{mean.n_used} runs", "INFO")
+
+    def _curve(self, key: str, quantity: str, f_hz: np.ndarray, values: np.ndarray, *,
+               static: bool) -> None:
+        """A curve (or a new piece of one) in the run's colour, with the plot's axes and the
+        run's legend entry the first time (`rig.live.plot`)."""
+        assert self._stream is not None
+        entity = entity_path(key, self.label.run_id)
         color = level_color(self.label.level_index)
-        width = np.full(len(f_hz), float(np.median(np.diff(f_hz))) if len(f_hz) > 1 else 0.05)
-        values = [(magnitude, _db(h)), (phase, np.degrees(np.angle(h)))]
-        if coherence is not None and gamma2 is not None:
-            values.append((coherence, gamma2))
-        for entity, v in values:
-            self._stream.log(entity_path(entity, self.label.run_id),
-                             rr.BarChart(v, abscissa=f_hz, widths=width, color=color),
+        pieces = strips(self._frame, quantity, f_hz, values)
+        if pieces:
+            self._stream.log(entity, rr.LineStrips2D(pieces, colors=[color],
+                                                     radii=rr.Radius.ui_points(1.0)),
                              static=static)
+        if key in self._drawn:
+            return
+        self._drawn.add(key)
+        grid, ticks = axes(self._frame, quantity)
+        self._stream.log(f"{entity}/axes/grid", grid, static=True)
+        self._stream.log(f"{entity}/axes/ticks", ticks, static=True)
+        level_n = f" {self.label.level_n:g} N" if math.isfinite(self.label.level_n) else ""
+        self._stream.log(f"{entity}/legend", legend(
+            quantity, self.label.level_index - 1, f"L{self.label.level_index}{level_n}", color),
+            static=True)
 
 
 def welch_frf(run_file: str | Path) -> FrfEstimate:

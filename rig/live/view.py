@@ -38,9 +38,17 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+import yaml
 
 from rig.live.blueprint import run_path
-from rig.live.wire import FLUSH_TIMEOUT_S, LiveTarget, RunLabel, open_message, write_frame
+from rig.live.wire import (
+    FLUSH_TIMEOUT_S,
+    LiveTarget,
+    RunLabel,
+    campaign_facts,
+    open_message,
+    write_frame,
+)
 from rig.loop.channels import COLUMN
 
 if TYPE_CHECKING:
@@ -59,14 +67,30 @@ SOCKET_BUFFER_BYTES = 4 << 20  # asked for (the kernel may grant less): a block 
 @dataclass(frozen=True)
 class LiveViewFactory:
     """`rig.campaign.SinkFactory`: one `LiveView` per planned run (and its run file, for the
-    Welch FRF). Pickles (worker processes)."""
+    Welch FRF; the campaign's `campaign.yaml` beside its `runs/` folder gives the band, the
+    reference and the repetitions, `rig.live.wire.campaign_facts`). Pickles (worker processes)."""
 
     target: LiveTarget
     sweep_s: float = math.nan
 
     def __call__(self, run: PlannedRun, run_file: Path) -> list[LiveView]:
         return [LiveView(self.target, RunLabel(run.run_id, run.level_index, run.level_n,
-                                               self.sweep_s, str(run_file)))]
+                                               self.sweep_s, str(run_file),
+                                               **_campaign_facts(run_file, run.run_id)))]
+
+
+def _campaign_facts(run_file: Path, run_id: str) -> dict:
+    """`campaign_facts` of the campaign.yaml of the folder holding `runs/<run_id>.h5` (none if
+    the file is elsewhere or the YAML is unreadable: the label's defaults)."""
+    parts = Path(run_file).parts
+    tail = ("runs", *run_id.split("/"))
+    if len(parts) <= len(tail) or parts[-len(tail):-1] != tail[:-1]:
+        return {}
+    try:
+        text = Path(*parts[:-len(tail)], "campaign.yaml").read_text()
+        return campaign_facts(yaml.safe_load(text))
+    except (OSError, yaml.YAMLError):
+        return {}
 
 
 class LiveView:

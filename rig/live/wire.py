@@ -11,10 +11,11 @@ import math
 import socket
 import struct
 from dataclasses import asdict, dataclass
+from typing import Any
 from urllib.parse import urlparse
 
-__all__ = ["FLUSH_TIMEOUT_S", "LiveTarget", "RunLabel", "open_message", "reachable",
-           "read_frame", "write_frame"]
+__all__ = ["FLUSH_TIMEOUT_S", "LiveTarget", "RunLabel", "campaign_facts", "open_message",
+           "reachable", "read_frame", "write_frame"]
 
 FLUSH_TIMEOUT_S = 5.0  # the wait for the last data at the end of a run, s
 _HEADER = struct.Struct("<cQ")  # frame kind, payload length
@@ -33,14 +34,49 @@ class LiveTarget:
 @dataclass(frozen=True)
 class RunLabel:
     """What the view says about a run: its id (`safe/L1-1N/rep01`: the entity subtree), level
-    (1-based index, force amplitude N), the sweep's length (s) for the progress, and the run's
-    HDF5 file (its Welch FRF is computed from it at the run's end; "": none)."""
+    (1-based index, force amplitude N), the sweep's length (s) for the progress, the run's
+    HDF5 file (its Welch FRF is computed from it at the run's end; "": none), and from the
+    campaign's configuration (`campaign_facts`): the chirp's band (Hz, the FRF plots' frequency
+    axis), the reference scenario ("": none) and the repetitions per level (0: unknown)."""
 
     run_id: str
     level_index: int = 1
     level_n: float = math.nan
     sweep_s: float = math.nan
     run_file: str = ""
+    band_hz: tuple[float, float] = (0.0, 10.0)
+    reference: str = ""
+    repetitions: int = 0
+
+    @property
+    def scenario(self) -> str:
+        """The scenario: the run id's first part (`safe` of `safe/L1-1N/rep01`)."""
+        return self.run_id.strip("/").split("/")[0]
+
+    @property
+    def repetition(self) -> int:
+        """The repetition of a campaign run id (`rep03`: 3); 0 for another id."""
+        last = self.run_id.rsplit("/", 1)[-1]
+        return int(last[3:]) if last.startswith("rep") and last[3:].isdigit() else 0
+
+
+def campaign_facts(config: object) -> dict[str, Any]:
+    """The `RunLabel` fields from a campaign configuration (the parsed YAML of `campaign.yaml` or
+    of a run file's `config_yaml`): `band_hz`, `reference`, `repetitions`; those it lacks are
+    left out (the label's defaults)."""
+    if not isinstance(config, dict):
+        return {}
+    facts: dict[str, Any] = {}
+    chirp = config.get("chirp")
+    if isinstance(chirp, dict):
+        band = (chirp.get("f_start_hz"), chirp.get("f_stop_hz"))
+        if all(isinstance(f, int | float) for f in band) and band[1] > band[0]:
+            facts["band_hz"] = (float(band[0]), float(band[1]))
+    if isinstance(config.get("reference"), str):
+        facts["reference"] = config["reference"]
+    if isinstance(config.get("repetitions"), int):
+        facts["repetitions"] = config["repetitions"]
+    return facts
 
 
 def reachable(url: str, timeout_s: float = 0.2) -> bool:
