@@ -265,7 +265,7 @@ class Streamer:
         color = (*level_color(self.label.level_index), 110)
         pieces = strips(self._frame, "magnitude_db", mean.f_hz, _db(mean.mean))
         entity = reference_path(self.label.level_index)
-        self._stream.log(entity, rr.LineStrips2D(pieces, colors=[color],
+        self._stream.log(entity, rr.LineStrips2D(pieces, colors=[color], draw_order=10.0,
                                                  radii=rr.Radius.ui_points(3.5)), static=True)
         self._stream.log(f"{entity}/legend", legend(
             "magnitude_db", -1, f"wide: mean of {self.label.reference}", (200, 200, 200)),
@@ -282,7 +282,7 @@ class Streamer:
         color = level_color(self.label.level_index)
         pieces = strips(self._frame, quantity, f_hz, values)
         if pieces:
-            self._stream.log(entity, rr.LineStrips2D(pieces, colors=[color],
+            self._stream.log(entity, rr.LineStrips2D(pieces, colors=[color], draw_order=30.0,
                                                      radii=rr.Radius.ui_points(1.0)),
                              static=static)
         if key in self._drawn:

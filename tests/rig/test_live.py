@@ -18,9 +18,10 @@ from rerun.chunk import RrdReader
 from analysis.dataset import read_run
 from rig.live import stream as live_stream
 from rig.live import wire
-from rig.live.blueprint import ENTITIES, entity_path
+from rig.live.blueprint import ENTITIES, blueprint, entity_path
 from rig.live.frf import LiveFrf, LiveFrfError
 from rig.live.hub import HubError, HubOptions, LiveHub, add_rrd_footer, free_port
+from rig.live.plot import PLOT_W, QUANTITIES
 from rig.live.stream import Streamer
 from rig.live.view import LiveView, LiveViewFactory
 from rig.live.wire import LiveTarget, RunLabel
@@ -120,10 +121,14 @@ def texts(batches: list) -> list[str]:
     return [t for _, b in batches for t in b.column("TextLog:text").flatten().to_pylist()]
 
 
-def bar_values(batch) -> np.ndarray:
-    """The values of the last BarChart row of a record batch (a 1-D tensor)."""
-    (tensor,) = batch.column("BarChart:values")[-1].as_py()
-    return np.asarray(tensor["buffer"], dtype=float)
+def curve(batches: list, quantity: str, band_hz=(0.0, 10.0)) -> tuple[np.ndarray, np.ndarray]:
+    """Frequencies (Hz) and values of the line strips of an FRF plot entity (every piece, in
+    order), back from plot coordinates (`rig.live.plot`)."""
+    points = np.array([p for _, b in batches for row in b.column("LineStrips2D:strips").to_pylist()
+                       for strip in row for p in strip], dtype=float)
+    f0, f1 = band_hz
+    return (f0 + points[:, 0] / PLOT_W * (f1 - f0),
+            -points[:, 1] / QUANTITIES[quantity].per_unit)
 
 
 @pytest.fixture(scope="module")
@@ -162,12 +167,13 @@ def test_the_rrd_signals_match_the_hdf5_file_sample_for_sample(recorded) -> None
     found = read_rrd(rrd)
     run_id = "safe/L1-1N/rep01"
     expected_ns = np.round(run.column("time_s") * 1e9).astype(np.int64)
-    for key, column in (("drive", "drive_v"), ("force", "force_n"),
-                        ("displacement", "displacement_m"), ("chirp_freq", "chirp_freq_hz")):
+    for key, column, unit in (("drive", "drive_v", 1.0), ("force", "force_n", 1.0),
+                              ("displacement", "displacement_m", 1e3),  # mm
+                              ("chirp_freq", "chirp_freq_hz", 1.0)):
         times, values = scalars(found[entity_path(key, run_id)])
         assert len(values) == len(run.samples) == run.stop["rows"]
         np.testing.assert_array_equal(times, expected_ns)
-        np.testing.assert_array_equal(values, run.column(column))
+        np.testing.assert_array_equal(values, run.column(column) * unit)
     for key, column in (("amplitude", "force_amplitude_n"), ("target", "target_force_n")):
         times, values = scalars(found[entity_path(key, run_id)])
         positive = run.column(column) > 0
@@ -184,14 +190,44 @@ def test_the_rrd_events_and_frfs(recorded) -> None:
     assert log[0].startswith("run safe/L1-1N/rep01 started, level 1 (1 N): fake backend")
     assert log[-1].startswith("run safe/L1-1N/rep01 ended: complete (")
     assert any(t.startswith("progress 100 %") for t in log)
-    # the linear fake's transmissibility is COMPLIANCE exactly: -80 dB, 0 deg
-    live = [b for _, b in found[entity_path('live_magnitude', run_id)]][-1]
-    np.testing.assert_allclose(bar_values(live), 20 * math.log10(COMPLIANCE), atol=1e-6)
-    phase = [b for _, b in found[entity_path('live_phase', run_id)]][-1]
-    np.testing.assert_allclose(bar_values(phase), 0.0, atol=1e-6)
-    static, welch = found[entity_path('welch_magnitude', run_id)][-1]
-    assert static, "the Welch FRF is static: it stays in the overlay of the levels"
-    np.testing.assert_allclose(bar_values(welch), 20 * math.log10(COMPLIANCE), atol=1e-6)
+    # the linear fake's transmissibility is COMPLIANCE exactly: -80 dB, 0 deg, over the band
+    live = found[entity_path('live_magnitude', run_id)]
+    assert not any(static for static, _ in live), "the live FRF grows on the run's timeline"
+    f_hz, db = curve(live, "magnitude_db")
+    np.testing.assert_allclose(db, 20 * math.log10(COMPLIANCE), atol=1e-4)  # float32 points
+    assert f_hz.min() < 2.5 and f_hz.max() > 9.0 and np.all(np.diff(f_hz) >= 0)
+    _, deg = curve(found[entity_path('live_phase', run_id)], "phase_deg")
+    np.testing.assert_allclose(deg, 0.0, atol=1e-4)
+    welch = found[entity_path('welch_magnitude', run_id)]
+    assert all(static for static, _ in welch), "the Welch FRF is static: it stays in the overlay"
+    np.testing.assert_allclose(curve(welch, "magnitude_db")[1], 20 * math.log10(COMPLIANCE),
+                               atol=1e-4)
+    for key in ("live_magnitude", "welch_coherence"):  # every plot has its axes and legend
+        assert f"{entity_path(key, run_id)}/axes/grid" in found
+        (legend_text,) = texts_of(found[f"{entity_path(key, run_id)}/legend"], "Points2D")
+        assert legend_text == "L1 1 N"
+
+
+def texts_of(batches: list, archetype: str) -> list[str]:
+    return [t for _, b in batches for t in b.column(f"{archetype}:labels").flatten().to_pylist()]
+
+
+def test_the_layout_names_the_run_and_shows_its_scenario_s_frfs_over_the_whole_timeline() -> None:
+    bp = blueprint("cracked/L2-5N/rep03")
+    views = {}
+
+    def walk(item) -> None:
+        for child in getattr(item, "contents", None) or []:
+            walk(child)
+        if hasattr(item, "class_identifier"):
+            views[item.name] = item
+
+    walk(bp.root_container)
+    names = " | ".join(str(n) for n in views)
+    assert "Drive (V) · cracked/L2-5N/rep03" in names and "Displacement (mm)" in names
+    frf = [v for n, v in views.items() if "FRF" in str(n) or "coherence" in str(n)]
+    assert len(frf) == 4 and all(v.class_identifier == "2D" for v in frf)
+    assert all(str(v.name).endswith(" · cracked") for v in frf)
 
 
 def test_a_hub_that_is_gone_mutes_the_view_instead_of_buffering() -> None:
@@ -233,6 +269,18 @@ def test_the_factory_pickles_and_labels_each_run() -> None:
     (view,) = pickle.loads(pickle.dumps(factory))(PlannedRun("bolt", 3, 5.0, 7), Path("r.h5"))
     assert (view.label, view.lossless, view.path) == (
         RunLabel("bolt/L3-5N/rep07", 3, 5.0, 202.0, "r.h5"), False, "runs/bolt/L3-5N/rep07")
+
+
+def test_the_factory_reads_the_band_reference_and_repetitions_from_campaign_yaml(
+        tmp_path: Path) -> None:
+    (tmp_path / "campaign.yaml").write_text(
+        "chirp: {f_start_hz: 1.0, f_stop_hz: 20.0}\nreference: safe\nrepetitions: 3\n")
+    factory = LiveViewFactory(LiveTarget("rerun+http://127.0.0.1:1/proxy", "c"), sweep_s=202.0)
+    run_file = tmp_path / "runs/bolt/L3-5N/rep03.h5"
+    (view,) = factory(PlannedRun("bolt", 3, 5.0, 3), run_file)
+    assert view.label == RunLabel("bolt/L3-5N/rep03", 3, 5.0, 202.0, str(run_file),
+                                  band_hz=(1.0, 20.0), reference="safe", repetitions=3)
+    assert (view.label.scenario, view.label.repetition) == ("bolt", 3)
 
 
 @pytest.mark.parametrize(("options", "match"), [

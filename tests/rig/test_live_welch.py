@@ -16,6 +16,7 @@ from rig.campaign import Selection, run_campaign
 from rig.config import load_campaign
 from rig.live.blueprint import entity_path
 from rig.live.hub import HubOptions, LiveHub, free_port, live_factory
+from rig.live.plot import PLOT_W, QUANTITIES
 from rig.live.stream import Streamer, _Inbox
 from rig.live.wire import RunLabel
 from rig.loop.channels import CHANNELS, COLUMN
@@ -38,32 +39,35 @@ def reference_frf(h5: Path):
                               resolution_hz=max(0.05, 4.0 * fs / len(freq)))
 
 
-def welch_bars(rrd: Path, run_id: str) -> dict[str, tuple[bool, np.ndarray, np.ndarray]]:
-    """key -> (static, abscissa, values) of the Welch bar charts of `run_id`."""
+def welch_curves(rrd: Path, run_id: str) -> dict[str, tuple[bool, np.ndarray, np.ndarray]]:
+    """key -> (static, frequencies Hz, values) of the Welch plots of `run_id`, back from the plot
+    coordinates of their line strips (`rig.live.plot`, the default band 0-10 Hz)."""
     out = {}
     for chunk in RrdReader(rrd).stream():
-        for key in ("welch_magnitude", "welch_phase", "welch_coherence"):
+        for key, quantity in (("welch_magnitude", "magnitude_db"), ("welch_phase", "phase_deg"),
+                              ("welch_coherence", "coherence")):
             if chunk.entity_path.lstrip("/") == entity_path(key, run_id):
-                batch = chunk.to_record_batch()
-                (tensor,) = batch.column("BarChart:values")[-1].as_py()
-                abscissa = batch.column("BarChart:abscissa")[-1].as_py()
-                (x,) = abscissa if isinstance(abscissa, list) else (abscissa,)
-                out[key] = (chunk.is_static, np.asarray(x["buffer"], dtype=float),
-                            np.asarray(tensor["buffer"], dtype=float))
+                rows = chunk.to_record_batch().column("LineStrips2D:strips").to_pylist()
+                points = np.array([p for row in rows for strip in row for p in strip])
+                out[key] = (chunk.is_static, points[:, 0] / PLOT_W * 10.0,
+                            -points[:, 1] / QUANTITIES[quantity].per_unit)
     return out
 
 
 def assert_welch_matches(rrd: Path, run_id: str, h5: Path) -> None:
     ref = reference_frf(h5)
-    bars = welch_bars(rrd, run_id)
-    assert sorted(bars) == ["welch_coherence", "welch_magnitude", "welch_phase"]
-    for key, expected in (("welch_magnitude", 20 * np.log10(np.abs(ref.h))),
-                          ("welch_phase", np.degrees(np.angle(ref.h))),
-                          ("welch_coherence", ref.coherence)):
-        static, f_hz, values = bars[key]
+    curves = welch_curves(rrd, run_id)
+    assert sorted(curves) == ["welch_coherence", "welch_magnitude", "welch_phase"]
+    for key, quantity, expected in (
+            ("welch_magnitude", "magnitude_db", 20 * np.log10(np.abs(ref.h))),
+            ("welch_phase", "phase_deg", np.degrees(np.angle(ref.h))),
+            ("welch_coherence", "coherence", ref.coherence)):
+        static, f_hz, values = curves[key]
         assert static
-        np.testing.assert_allclose(f_hz, ref.f_hz, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(values, expected, rtol=0, atol=1e-6)
+        # one strip: every bin, in plot coordinates (float32); magnitudes within the plot's range
+        np.testing.assert_allclose(f_hz, ref.f_hz, rtol=0, atol=1e-4)
+        np.testing.assert_allclose(values, np.clip(expected, *QUANTITIES[quantity].span),
+                                   rtol=0, atol=1e-3)
 
 
 @pytest.mark.slow
