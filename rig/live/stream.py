@@ -1,7 +1,8 @@
 """The live view's streaming half: a run's rows into rerun (entity paths: `rig.live.blueprint`).
 
 `Streamer` does all the rerun work of one run: the signals, the force amplitude against its target,
-the progress and events, the live FRF (`rig.live.frf`) and, at the end, the Welch FRF. It runs in a
+the progress and events, the live FRF (`rig.live.frf`) and, at the end, the Welch FRF (both as x-y
+plots, `rig.live.plot`) and after the reference's last repetition of a level its mean. It runs in a
 child process of the acquisition (`python -m rig.live.stream FD`, started by
 `rig.live.view.LiveView`),
 so that none of this work holds the loop's interpreter, and in process for replays.
