@@ -82,13 +82,28 @@ class _Signal:
 def _set_watchdog(slave: object, ms: float, timeout_us: int) -> None:
     """The process-data watchdog (ESC register 0x0420, in units of the watchdog divider 0x0400:
     (divider + 2) x 40 ns) set to `ms`, each register access waiting up to `timeout_us` (pysoem's
-    `set_watchdog` waits 2-4 ms, which a loaded host can miss)."""
-    divider = int.from_bytes(slave._fprd(0x0400, 2, timeout_us), "little")  # type: ignore
+    `set_watchdog` waits 2-4 ms, which a loaded host can miss) and made again after a lost frame
+    (`coe.ATTEMPTS` in all; then `BackendError` naming the slave)."""
+    divider = int.from_bytes(_register(slave, "_fprd", 0x0400, 2, timeout_us), "little")
     ticks = round(ms * 1e6 / ((divider + 2) * 40))
     if not 0 < ticks <= 0xFFFF:
         raise BackendError(f"watchdog_ms: {ms:g} ms is {ticks} watchdog ticks of "
                            f"{(divider + 2) * 40} ns; expected 1 to 65535")
-    slave._fpwr(0x0420, ticks.to_bytes(2, "little"), timeout_us)  # type: ignore[attr-defined]
+    _register(slave, "_fpwr", 0x0420, ticks.to_bytes(2, "little"), timeout_us)
+
+
+def _register(slave: object, access: str, address: int, arg: object, timeout_us: int) -> bytes:
+    """One register read (`_fprd`, `arg` bytes) or write (`_fpwr`, `arg` the data) of `slave`,
+    made again when its frame is lost (the working counter stays 0)."""
+    import pysoem
+
+    for _ in range(coe.ATTEMPTS):
+        try:
+            return getattr(slave, access)(address, arg, timeout_us) or b""
+        except pysoem.WkcError:
+            continue
+    raise BackendError(f"slave {slave.name}: no answer to register 0x{address:04X} "  # type: ignore
+                       f"({coe.ATTEMPTS} frames lost, {timeout_us} us each)")
 
 
 def _found(master: object) -> list[FoundSlave]:
@@ -181,8 +196,11 @@ class EthercatBackend:
         self._master = master
         try:
             return self._bring_up(master)
-        except BaseException:
+        except BaseException as exc:
             self._shutdown(send_safe=False)
+            if type(exc).__module__.startswith("pysoem"):  # a frame SOEM lost, named
+                raise BackendError(f"EtherCAT on {self.interface}: bring-up failed: "
+                                   f"{type(exc).__name__} {exc}".rstrip()) from exc
             raise
 
     def _bring_up(self, master: object) -> BackendInfo:

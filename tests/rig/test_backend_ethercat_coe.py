@@ -100,3 +100,36 @@ def test_the_bus_files_fixed_output_disables_the_self_calibration(link, emulate,
         backend.exchange(0.5)
     backend.close()
     assert backend.stats.status_errors == 0 and backend.stats.cycles == 1500
+
+
+class _LossySlave:
+    """A slave whose first `lost` register reads lose their frame (pysoem: WkcError)."""
+
+    name = "EL4132"
+
+    def __init__(self, lost: int) -> None:
+        self.lost, self.writes = lost, []
+
+    def _fprd(self, address: int, size: int, timeout_us: int) -> bytes:
+        import pysoem
+
+        if self.lost:
+            self.lost -= 1
+            raise pysoem.WkcError()
+        return (2498).to_bytes(size, "little")  # the ESC's default divider: 100 us a tick
+
+    def _fpwr(self, address: int, data: bytes, timeout_us: int) -> None:
+        self.writes.append((address, data))
+
+
+def test_a_lost_frame_at_the_watchdog_registers_is_sent_again_then_named():
+    # seen in benchmarks/ethercat.py without real-time priority: pysoem's WkcError escaped
+    # open() as a traceback
+    from rig.backends.ethercat import _set_watchdog
+
+    slave = _LossySlave(lost=2)
+    _set_watchdog(slave, 100.0, 2000)
+    assert slave.writes == [(0x0420, (1000).to_bytes(2, "little"))]
+    with pytest.raises(BackendError, match=r"slave EL4132: no answer to register 0x0400 "
+                                           r"\(3 frames lost, 2000 us each\)"):
+        _set_watchdog(_LossySlave(lost=3), 100.0, 2000)
