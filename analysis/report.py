@@ -1,10 +1,14 @@
 """The outputs of `rig analyze`: a self-contained HTML report and a JSON summary of a `StudyResult`.
 
-`write_html(result, path)`: one file, figures embedded as PNG data URIs (no other file, no network),
-sections: status and problems, decisions (table and error figure), with a plan (`analysis.planned`)
-the predicted beside the measured decisions and their agreement, FRFs per scenario (Fig. 15 of
-the paper: safe against damaged with the +-sigma band), coherence, control and data quality per run,
-settings, configuration and software versions.
+`write_html(result, path, plan, trends)`: one file that opens offline, plotly.js inlined once and
+each figure an interactive plotly div (`analysis.report_figures`; zoom, cursor), each with an id
+(`#error`, `#frf-<scenario>`, `#trend-<n>`, `#coherence`, `#control`). Sections: status and
+problems, decisions (table with units, error figure with the labelled threshold), with a plan
+(`analysis.planned`) the predicted beside the measured decisions and their agreement, FRFs per
+scenario (Fig. 15 of the paper: safe against damaged with the +-sigma band, low coherence shaded),
+"Modal trends" (the `trends` figures, when given), coherence, control and data quality per run,
+settings (the friction force used for beta), software versions, the reference run's configuration
+with its paths relative to the campaign folder.
 
 `summary(result)` (what `write_json` writes; NaN becomes null):
 - `detections`: [{scenario, level_n (N), beta, error, threshold, detected, repetitions,
@@ -24,12 +28,18 @@ from __future__ import annotations
 import html
 import json
 import math
+import os
+import re
+from collections.abc import Sequence
 from dataclasses import asdict
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
+from plotly.graph_objects import Figure
+from plotly.offline import get_plotlyjs
 
 from analysis import report_figures as figures
 from analysis.damage import Detection, LevelFrf
@@ -91,12 +101,21 @@ def _settings(result: StudyResult) -> dict[str, Any]:
             "band_hz": list(result.band_hz), "confidence": result.confidence,
             "threshold": result.threshold, "fs_hz": result.fs_hz,
             "spread": result.options.spread, "sigma": result.options.sigma,
-            "split": result.options.split, "friction_force_n": result.options.friction_force_n,
+            "split": result.options.split, "friction_force_n": _friction_used(result),
+            "friction_source": "--friction-force" if result.options.friction_force_n
+            else "runs",
             "estimator": first.estimator if first else None,
             "nperseg": first.nperseg if first else None,
             "noverlap": first.noverlap if first else None,
             "window": first.window if first else None,
             "resolution_hz": first.fs_hz / first.nperseg if first else None}
+
+
+def _friction_used(result: StudyResult) -> float | list[float] | None:
+    """The friction force(s) behind beta, N: one value, the distinct ones, or None (unknown)."""
+    forces = sorted({f for by_level in result.friction_force_n.values()
+                     for f in by_level.values() if f is not None})
+    return None if not forces else forces[0] if len(forces) == 1 else forces
 
 
 def _plain(value: Any) -> Any:
@@ -116,43 +135,85 @@ def _plain(value: Any) -> Any:
 
 # -- HTML ------------------------------------------------------------------------------------------
 
-STYLE = """body{font-family:sans-serif;margin:2em;max-width:1100px}table{border-collapse:collapse;
+STYLE = """body{font-family:sans-serif;margin:2em;max-width:1200px}table{border-collapse:collapse;
 font-size:0.85em}td,th{border:1px solid #ccc;padding:2px 6px;text-align:right}th{background:#eee}
-td.l{text-align:left}.bad{color:#b00}.ok{color:#070}img{max-width:100%}pre{background:#f6f6f6;
-padding:1em;font-size:0.8em;overflow:auto}"""
+td.l{text-align:left}.bad{color:#b00}.ok{color:#070}pre{background:#f6f6f6;padding:1em;
+font-size:0.8em;overflow:auto}.figure{margin:0.5em 0 1.5em 0}p.help{font-size:0.85em;color:#555}"""
+PLOT_CONFIG = {"scrollZoom": True, "displaylogo": False, "responsive": True,
+               "toImageButtonOptions": {"format": "png", "scale": 2}}
+"""plotly.js options of every figure: wheel zoom, no logo, PNG export at twice the size."""
+HELP = ("Figures: drag a box to zoom (on an axis: that axis only), wheel to zoom, double-click to "
+        "reset; the cursor reads every curve at its frequency; click a legend entry to hide it.")
 
 
-def write_html(result: StudyResult, path: str | Path, plan: PlanComparison | None = None) -> None:
+def write_html(result: StudyResult, path: str | Path, plan: PlanComparison | None = None,
+               trends: Sequence[Figure] = ()) -> None:
     """Write the self-contained report of the module docstring to `path`."""
-    Path(path).write_text(render_html(result, plan), encoding="utf-8")
+    Path(path).write_text(render_html(result, plan, trends), encoding="utf-8")
 
 
-def render_html(result: StudyResult, plan: PlanComparison | None = None) -> str:
-    """The report as one HTML string."""
-    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>rig analyze: "
-             f"{_e(result.root)}</title><style>{STYLE}</style></head><body>",
-             f"<h1>Damage detection: {_e(result.root)}</h1>", _status(result),
-             "<h2>Decisions</h2>", _decisions(result)]
+def render_html(result: StudyResult, plan: PlanComparison | None = None,
+                trends: Sequence[Figure] = ()) -> str:
+    """The report as one HTML string; `trends`: the figures of the "Modal trends" section
+    (frequency and damping per level and beta), left out when empty."""
+    name = _e(_shown_root(result.root))
+    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>rig analyze: {name}"
+             f"</title><style>{STYLE}</style><script>{get_plotlyjs()}</script></head><body>",
+             f"<h1>Damage detection: {name}</h1>", _status(result),
+             f"<p class='help'>{HELP}</p>", "<h2>Decisions</h2>", _decisions(result)]
     if result.detections or result.false_alarm_tests:
         predicted = [r.predicted for r in plan.rows if r.predicted] if plan else None
-        parts.append(_figure(figures.error_figure(result, predicted),
-                             "error against level and beta"))
+        parts.append(_figure(figures.error_figure(result, predicted), "error"))
     if plan is not None:
         parts += ["<h2>Predicted (rig plan) beside measured</h2>", _plan(plan)]
     parts.append("<h2>FRFs per scenario</h2>")
     for scenario in result.levels:
         parts += [f"<h3>{_e(scenario)}</h3>", _figure(figures.frf_figure(result, scenario),
-                                                      f"FRF of {scenario}")]
+                                                      f"frf-{scenario}")]
+    if trends:
+        parts += ["<h2>Modal trends</h2>",
+                  *(_figure(fig, f"trend-{i}") for i, fig in enumerate(trends, start=1))]
     if result.levels:
         parts += ["<h2>Coherence</h2>", _figure(figures.coherence_figure(result), "coherence")]
     parts += ["<h2>Control and data quality per run</h2>"]
     if any(math.isfinite(r.control_max_db) for r in result.runs):
-        parts.append(_figure(figures.control_figure(result), "control quality"))
-    parts += [_runs_table(result), "<h2>Settings</h2>", _pairs(_settings(result)),
+        parts.append(_figure(figures.control_figure(result), "control"))
+    parts += [_runs_table(result), "<h2>Settings</h2>", _settings_table(result),
               "<h2>Software</h2>", _pairs(result.software),
-              "<h2>Configuration (reference run)</h2>", f"<pre>{_e(result.config_yaml)}</pre>",
+              "<h2>Configuration (reference run; paths relative to the campaign folder)</h2>",
+              f"<pre>{_e(relative_paths(result.config_yaml, result.root))}</pre>",
               f"<p>Written {datetime.now(UTC).isoformat(timespec='seconds')}</p></body></html>"]
     return "\n".join(parts)
+
+
+def _shown_root(root: Path) -> str:
+    """The campaign folder as given, or its name when given absolute (no host paths)."""
+    return root.name if root.is_absolute() else str(root)
+
+
+def relative_paths(config_yaml: str, root: Path) -> str:
+    """The run's configuration with each absolute path (the recorder writes them) made relative
+    to the campaign folder `root`; a path that shares no folder with it keeps its name only."""
+    try:
+        config = yaml.safe_load(config_yaml)
+    except yaml.YAMLError:
+        return config_yaml
+    base = os.path.abspath(root)
+
+    def relative(value: Any) -> Any:
+        if isinstance(value, dict):
+            return {k: relative(v) for k, v in value.items()}
+        if isinstance(value, list):
+            return [relative(v) for v in value]
+        if isinstance(value, str) and os.path.isabs(value) and "\n" not in value:
+            if os.path.commonpath([base, value]) == os.path.sep:
+                return os.path.join("...", os.path.basename(value))
+            return os.path.relpath(value, base)
+        return value
+
+    if not isinstance(config, dict):
+        return config_yaml
+    return yaml.safe_dump(relative(config), sort_keys=False)
 
 
 def _status(result: StudyResult) -> str:
@@ -176,8 +237,10 @@ def _decisions(result: StudyResult) -> str:
             f"<td>{d.threshold:.3f}</td><td class='{'bad' if d.detected else 'ok'}'>"
             f"{'DETECTED' if d.detected else 'not detected'}</td><td>{d.repetitions}</td>"
             f"<td>{d.reference_repetitions}</td><td>{d.error_eq27:.3g}</td></tr>" for d in tests)
-    header = ("<tr><th>scenario</th><th>Q0 (N)</th><th>beta</th><th>eps (Eq. 28)</th><th>z</th>"
-              "<th>decision</th><th>reps</th><th>reference reps</th><th>Eq. 27</th></tr>")
+    header = ("<tr><th>scenario</th><th>Q0 (N)</th><th>beta = F / Q0 (1)</th>"
+              "<th>eps, Eq. 28 (1)</th><th>threshold z (1)</th><th>decision</th><th>reps (runs)"
+              f"</th><th>reference reps (runs)</th><th>band error, Eq. 27 ({_eq27_unit(result)})"
+              "</th></tr>")
     out = f"<table>{header}{rows(result.detections)}</table>" if result.detections else \
         "<p class='bad'>No decisions (see the problems above).</p>"
     if result.false_alarm_tests:
@@ -187,6 +250,11 @@ def _decisions(result: StudyResult) -> str:
     if result.confusion is not None:
         out += "<p>Against the known truth:</p>" + _pairs(result.confusion)
     return out
+
+
+def _eq27_unit(result: StudyResult) -> str:
+    """|X_S - X_D| is in dB for spread 'db', else in m/N."""
+    return "dB" if result.options.spread == "db" else "m/N"
 
 
 def _plan(plan: PlanComparison) -> str:
@@ -217,8 +285,8 @@ def _plan(plan: PlanComparison) -> str:
 def _runs_table(result: StudyResult) -> str:
     header = ("<tr><th>run</th><th>file</th><th>status</th><th>used</th><th>fs (Hz)</th>"
               "<th>control max (dB)</th><th>control RMS (dB)</th><th>lateness p99 (us)</th>"
-              "<th>lateness max (us)</th><th>lost frames</th><th>rows lost</th>"
-              "<th>coherence</th></tr>")
+              "<th>lateness max (us)</th><th>lost frames (cycles)</th><th>rows lost (rows)</th>"
+              "<th>mean coherence in band (1)</th></tr>")
     body = "".join(
         f"<tr><td class='l'>{_e(r.run_id)}</td><td class='l'>{_e(r.path)}</td>"
         f"<td class='l'>{_e(r.status)}</td><td class='l {'ok' if r.used else 'bad'}'>"
@@ -230,14 +298,39 @@ def _runs_table(result: StudyResult) -> str:
     return f"<table>{header}{body}</table>"
 
 
+def _settings_table(result: StudyResult) -> str:
+    """The settings as read by a person: units, the threshold rounded, where friction came from."""
+    s = _settings(result)
+    friction = s["friction_force_n"]
+    forces = "unknown (pass --friction-force)" if friction is None else \
+        ", ".join(f"{f:g}" for f in np.atleast_1d(friction)) + " N, from " + (
+            "--friction-force" if s["friction_source"] != "runs" else "the run files")
+    rows = {"campaign folder": _shown_root(result.root), "reference scenario": s["reference"],
+            "analysis band (Hz)": f"{s['band_hz'][0]:g}-{s['band_hz'][1]:g}",
+            "confidence (1)": f"{s['confidence']:.6g}",
+            "threshold z (1)": f"{s['threshold']:.3f} (two-sided normal quantile of the "
+                               f"confidence)",
+            "friction force F for beta": forces, "sample rate (Hz)": f"{s['fs_hz']:g}",
+            "spread reading": s["spread"], "sigma": s["sigma"], "false-alarm split": s["split"],
+            "estimator": s["estimator"], "segment (samples)": s["nperseg"],
+            "overlap (samples)": s["noverlap"], "window": s["window"],
+            "resolution (Hz)": "-" if s["resolution_hz"] is None else f"{s['resolution_hz']:g}",
+            "FRF shaded where coherence < (1)": f"{figures.LOW_COHERENCE:g}"}
+    return _pairs(rows)
+
+
 def _pairs(values: dict[str, Any]) -> str:
     rows = "".join(f"<tr><th>{_e(k)}</th><td class='l'>{_e(v)}</td></tr>"
                    for k, v in values.items())
     return f"<table>{rows}</table>"
 
 
-def _figure(fig: Any, alt: str) -> str:
-    return f"<p><img alt='{_e(alt)}' src='{figures.png_data_uri(fig)}'></p>"
+def _figure(fig: Figure, anchor: str) -> str:
+    """A plotly figure as a div drawn by the page's inlined plotly.js (no file, no network);
+    `anchor` becomes its id (report.html#frf-safe), other characters than [A-Za-z0-9_-] as -."""
+    anchor = re.sub(r"[^A-Za-z0-9_-]", "-", anchor)
+    return (f"<div class='figure' id='{anchor}'>" + fig.to_html(
+        full_html=False, include_plotlyjs=False, config=PLOT_CONFIG) + "</div>")
 
 
 def _e(value: object) -> str:

@@ -95,6 +95,9 @@ class StudyResult:
     problems: list[Problem] = field(default_factory=list)
     software: dict[str, str] = field(default_factory=dict)
     config_yaml: str = ""
+    friction_force_n: dict[str, dict[float, float | None]] = field(default_factory=dict)
+    """The friction force used for beta (N) per scenario and level: `options.friction_force_n`,
+    else the runs' own; None where unknown."""
 
     @property
     def partial(self) -> bool:
@@ -134,7 +137,8 @@ def analyze(data: CampaignData, options: StudyOptions = StudyOptions()) -> Study
         detections=detections, false_alarm_tests=splits, confusion=table, truth=truth,
         runs=runs, problems=problems, software=_software(runs),
         config_yaml=next((r.config_yaml for r in runs if r.scenario == reference and r.used),
-                         next((r.config_yaml for r in runs if r.config_yaml), "")))
+                         next((r.config_yaml for r in runs if r.config_yaml), "")),
+        friction_force_n=friction)
 
 
 def _consistent(runs: tuple[RunRecord, ...], reference: str,

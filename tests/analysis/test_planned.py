@@ -141,13 +141,12 @@ def test_the_error_figure_draws_the_predicted_eps(result: StudyResult, tmp_path:
     from analysis.report_figures import error_figure
 
     predicted = list(read_plan(_plan(tmp_path)).detections)
-    by_level, by_beta = error_figure(result, predicted).axes
-    lines = {line.get_label(): line for line in by_level.get_lines()}
-    assert list(lines["bolt (predicted)"].get_ydata()) == [4.0, 9.0]
-    assert list(lines["bolt (predicted)"].get_xdata()) == [0.5, 5.0]
-    assert lines["bolt (predicted)"].get_color() == lines["bolt"].get_color()
-    beta = {line.get_label(): line for line in by_beta.get_lines()}["bolt (predicted)"]
-    assert list(beta.get_xdata()) == [4.0, 0.4]
-    assert by_beta.get_xscale() == "log" and by_level.get_xscale() == "linear"
-    assert "bolt (predicted)" not in [line.get_label() for line in
-                                      error_figure(result).axes[0].get_lines()]
+    fig = error_figure(result, predicted)
+    by_level = {t.name: t for t in fig.data if t.xaxis == "x"}
+    by_beta = {t.name: t for t in fig.data if t.xaxis == "x2"}
+    assert list(by_level["bolt (predicted)"].y) == [4.0, 9.0]
+    assert list(by_level["bolt (predicted)"].x) == [0.5, 5.0]
+    assert by_level["bolt (predicted)"].line.color == by_level["bolt"].line.color
+    assert list(by_beta["bolt (predicted)"].x) == [4.0, 0.4]
+    assert fig.layout.xaxis2.type == "log" and fig.layout.xaxis.type != "log"
+    assert "bolt (predicted)" not in [t.name for t in error_figure(result).data]
