@@ -233,7 +233,8 @@ def error_figure(result: StudyResult, predicted: list[Detection] | None = None) 
                 x=x, y=[d.error for d in mine], mode="lines+markers", name=name,
                 legendgroup=name, showlegend=first and col == 1,
                 line={"dash": dash, "color": colors[mine[0].scenario], "width": 1.2},
-                marker={"symbol": symbols, "size": 10, "line": {"width": 2}},
+                marker={"symbol": symbols, "size": 10, "color": colors[mine[0].scenario],
+                        "line": {"width": 2, "color": colors[mine[0].scenario]}},
                 customdata=[[d.level_n, d.beta or math.nan, "DETECTED" if d.detected else
                              "not detected"] for d in mine],
                 hovertemplate="Q0 %{customdata[0]:g} N, beta %{customdata[1]:.3g}: eps "

@@ -62,7 +62,8 @@ def write_campaign(root: Path, levels: int, reps: int, seconds: float) -> int:
                 path = root / "runs" / scenario / f"L{i}-{level:g}N" / f"rep{rep:02d}.h5"
                 path.parent.mkdir(parents=True, exist_ok=True)
                 _write_run(path, np.column_stack([force, displacement, freq]), config, {
-                    "scenario": scenario, "level_n": float(level), "level_index": i,
+                    "campaign": "paper-benchmark", "scenario": scenario,
+                    "level_n": float(level), "level_index": i,
                     "repetition": rep, "run_id": f"{scenario}/L{i}-{level:g}N/rep{rep:02d}",
                     "friction_force_n": 15.0, "damaged": str(scenario != "safe").lower()})
                 count += 1
