@@ -101,6 +101,9 @@ class StudyResult:
     config_yaml: str = ""
     notes: list[Problem] = field(default_factory=list)   # of used runs: not a partial result
     modes: list[LevelMode] = field(default_factory=list)
+    friction_force_n: dict[str, dict[float, float | None]] = field(default_factory=dict)
+    """The friction force used for beta (N) per scenario and level: `options.friction_force_n`,
+    else the runs' own; None where unknown."""
 
     @property
     def partial(self) -> bool:
@@ -142,7 +145,8 @@ def analyze(data: CampaignData, options: StudyOptions = StudyOptions()) -> Study
         notes=[Problem(r.label, r.note) for r in runs if r.used and r.note],
         modes=_modes(levels, used, friction, band),
         config_yaml=next((r.config_yaml for r in runs if r.scenario == reference and r.used),
-                         next((r.config_yaml for r in runs if r.config_yaml), "")))
+                         next((r.config_yaml for r in runs if r.config_yaml), "")),
+        friction_force_n=friction)
 
 
 def _consistent(runs: tuple[RunRecord, ...], reference: str,

@@ -189,4 +189,4 @@ def test_the_json_and_the_report_of_a_campaign_have_the_modes(recorded: Path, sp
     assert at_5["safe"]["beta"] == pytest.approx(spec.friction_n / 5.0)
     assert at_5["safe"]["repetitions"] == spec.repetitions
     assert at_5["bolt"]["frequency_hz"] < at_5["safe"]["frequency_hz"]
-    assert "Modes per level" in render_html(result)
+    assert "Resonances in" in render_html(result)  # the modal trends figure
