@@ -27,11 +27,14 @@ import numpy as np
 from analysis.damage import Detection
 from analysis.study import StudyResult
 
-__all__ = ["DETECTION_COLUMNS", "FRF_COLUMNS", "ExportError", "write_csv", "write_mat"]
+__all__ = ["DETECTION_COLUMNS", "FRF_COLUMNS", "TABLE_FILES", "ExportError", "write_csv",
+           "write_mat"]
 
 FRF_COLUMNS = ("scenario", "level_n", "f_hz", "h_real_m_per_n", "h_imag_m_per_n",
                "magnitude_db_re_1m_per_n", "phase_deg", "coherence", "spread", "spread_kind",
                "repetitions")
+TABLE_FILES = ("frfs.csv", "detections.csv")
+"""The files `write_csv` writes into its folder."""
 DETECTION_COLUMNS = ("scenario", "level_n", "beta", "error", "threshold", "detected",
                      "repetitions", "reference_repetitions", "error_eq27")
 
@@ -79,7 +82,7 @@ def _cell(items: list[dict[str, Any]]) -> np.ndarray:
 def write_csv(folder: str | Path, result: StudyResult) -> tuple[Path, Path]:
     """`frfs.csv` and `detections.csv` of `result` in `folder` (made if needed); both new."""
     folder = Path(folder)
-    frfs, detections = _new(folder / "frfs.csv"), _new(folder / "detections.csv")
+    frfs, detections = (_new(folder / name) for name in TABLE_FILES)
     folder.mkdir(parents=True, exist_ok=True)
     _write(frfs, FRF_COLUMNS, _frf_rows(result))
     _write(detections, DETECTION_COLUMNS, (_detection(d) for d in result.detections))

@@ -18,6 +18,7 @@ A found DATA_DIR/plan.json that is unreadable or of another campaign is a warnin
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -32,6 +33,26 @@ if TYPE_CHECKING:
 __all__ = ["EXIT_PARTIAL", "analyze", "register"]
 
 EXIT_PARTIAL = 3
+
+
+@dataclass(frozen=True)
+class _Exports:
+    """The output files asked for (None: not asked)."""
+
+    json: Path | None
+    uff: Path | None
+    per_run: bool
+    mat: Path | None
+    tables: Path | None
+
+
+def _new_tables(param: typer.CallbackParam, folder: Path | None) -> Path | None:
+    """`--tables DIR`: its two files must be new (exit 2 before anything runs)."""
+    from analysis.export import TABLE_FILES
+
+    for name in TABLE_FILES if folder is not None else ():
+        new_file(param, folder / name)
+    return folder
 
 
 def analyze(
@@ -51,6 +72,15 @@ def analyze(
         uff: Annotated[Path | None, typer.Option(
             "--uff", help="Write the mean FRFs (and coherences) as UFF dataset 58 (new file).",
             dir_okay=False, show_default=False, callback=new_file)] = None,
+        per_run: Annotated[bool, typer.Option(
+            "--per-run", help="With --uff: each used run's FRF too, after its level's mean.")
+        ] = False,
+        mat: Annotated[Path | None, typer.Option(
+            "--mat", help="Write the FRFs and decisions as a MATLAB .mat file (new file).",
+            dir_okay=False, show_default=False, callback=new_file)] = None,
+        tables: Annotated[Path | None, typer.Option(
+            "--tables", help="Write frfs.csv and detections.csv into this folder (new files).",
+            file_okay=False, show_default=False, callback=_new_tables)] = None,
         friction_force: Annotated[float | None, typer.Option(
             "--friction-force", help="Friction force at the joint, N, for beta = F / Q0 "
                                      "(default: the campaign's).", show_default=False)] = None,
@@ -111,7 +141,8 @@ def analyze(
             reference=reference, confidence=confidence, spread=spread,  # type: ignore[arg-type]
             sigma=sigma, friction_force_n=friction_force))  # type: ignore[arg-type]
         comparison = _plan(result, Path(data_dir), plan, identity)
-        _write(result, comparison, out or Path(data_dir) / ANALYSIS, json, uff)
+        _write(result, comparison, out or Path(data_dir) / ANALYSIS,
+               _Exports(json, uff, per_run, mat, tables))
     for warning in warnings:
         typer.echo(f"warning: {warning}", err=True)
     _print(result, comparison)
@@ -154,21 +185,33 @@ def _plan(result: StudyResult, data_dir: Path, path: Path | None,
 
 
 def _write(result: StudyResult, comparison: PlanComparison | None, out: Path,
-           json_path: Path | None, uff_path: Path | None) -> None:
+           exports: _Exports) -> None:
     from analysis.report import write_html, write_json
 
     out.mkdir(parents=True, exist_ok=True)
     written = [out / "report.html"]
     write_html(result, written[0], comparison)
-    if json_path is not None:
-        write_json(result, json_path, comparison)
-        written.append(json_path)
-    if uff_path is not None:
+    if exports.json is not None:
+        write_json(result, exports.json, comparison)
+        written.append(exports.json)
+    if exports.uff is not None:
         from analysis.uff import write_uff
 
-        estimator = next((r.estimate.estimator for r in result.runs if r.estimate), "H1")
-        write_uff(uff_path, result.levels, estimator=estimator)
-        written.append(uff_path)
+        used = [r for r in result.runs if r.used]
+        estimator = next((r.estimate.estimator for r in used if r.estimate), "H1")
+        write_uff(exports.uff, result.levels, estimator=estimator,
+                  runs=used if exports.per_run else (),
+                  campaign=next((r.campaign for r in used if r.campaign), ""))
+        written.append(exports.uff)
+    if exports.mat is not None:
+        from analysis.export import write_mat
+
+        write_mat(exports.mat, result)
+        written.append(exports.mat)
+    if exports.tables is not None:
+        from analysis.export import write_csv
+
+        written += write_csv(exports.tables, result)
     for path in written:
         typer.echo(f"wrote {path}", err=True)
 

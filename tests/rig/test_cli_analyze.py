@@ -51,6 +51,26 @@ def test_a_complete_campaign(copy: Path, tmp_path: Path) -> None:
     assert f"wrote {copy / 'analysis/report.html'}" in result.stderr
 
 
+def test_the_exports_for_other_tools(copy: Path, tmp_path: Path) -> None:
+    import pyuff
+    from scipy.io import loadmat
+
+    result = run(str(copy), "--uff", str(tmp_path / "f.uff"), "--per-run", "--mat",
+                 str(tmp_path / "f.mat"), "--tables", str(tmp_path / "tables"))
+    assert result.exit_code == 0, result.output
+    sets = pyuff.UFF(str(tmp_path / "f.uff")).read_sets()
+    assert [(s["func_type"], s["load_case_id"], s["ver_num"]) for s in sets] == [
+        (4, 1, 0), (6, 1, 0), (4, 1, 1), (4, 1, 2), (4, 1, 3),  # cracked: mean, coherence, runs
+        (4, 2, 0), (6, 2, 0), (4, 2, 1), (4, 2, 2), (4, 2, 3)]  # safe
+    assert sets[0]["id2"] == "campaign fake scenario cracked level 4 N load case 1"
+    mat = loadmat(tmp_path / "f.mat", simplify_cells=True)
+    assert sorted(f["scenario"] for f in mat["frfs"]) == ["cracked", "safe"]
+    for name in ("frfs.csv", "detections.csv"):
+        assert f"wrote {tmp_path / 'tables' / name}" in result.stderr
+    again = run(str(copy), "--tables", str(tmp_path / "tables"))  # never overwritten
+    assert again.exit_code == EXIT_INPUT and "--tables: expected a new file" in again.stderr
+
+
 def test_options_reach_the_analysis(copy: Path, tmp_path: Path) -> None:
     result = run(str(copy), "--band", "2", "6", "--friction-force", "8", "--reference", "safe",
                  "--confidence", "0.95", "--spread", "db", "--sigma", "band", "--out",
