@@ -50,6 +50,7 @@ from analysis import report_figures as figures
 from analysis.damage import Detection, LevelFrf
 from analysis.planned import PlanComparison, decision_text, number_text
 from analysis.study import StudyResult
+from sim.schema.configfile import ConfigError, parse_data
 
 __all__ = ["summary", "write_html", "write_json"]
 
@@ -206,8 +207,8 @@ def relative_paths(config_yaml: str, root: Path) -> str:
     """The run's configuration with each absolute path (the recorder writes them) made relative
     to the campaign folder `root`; a path that shares no folder with it keeps its name only."""
     try:
-        config = yaml.safe_load(config_yaml)
-    except yaml.YAMLError:
+        config = parse_data(config_yaml, "config_yaml")
+    except ConfigError:
         return config_yaml
     base = os.path.abspath(root)
 

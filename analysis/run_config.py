@@ -17,8 +17,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-import yaml
-
+from sim.schema.configfile import ConfigError, parse_data
 from sim.schema.runfile import RunFileError
 
 __all__ = ["RunConfig", "run_config"]
@@ -40,9 +39,9 @@ class RunConfig:
 def run_config(text: str) -> RunConfig:
     """The typed keys of a run's configuration text (module docstring)."""
     try:
-        data = yaml.safe_load(text) if text.strip() else None
-    except yaml.YAMLError as exc:
-        raise RunFileError(f"config_yaml: not YAML: {str(exc).splitlines()[0]}") from None
+        data = parse_data(text, "config_yaml") if text.strip() else None
+    except ConfigError as exc:  # broken, or hostile (aliases, size, tags): never expanded
+        raise RunFileError(f"config_yaml: not YAML: {exc.problems[0]}") from None
     data = _mapping(data, "config_yaml")
     analysis, chirp = _mapping(data.get("analysis"), "analysis"), _mapping(data.get("chirp"),
                                                                            "chirp")

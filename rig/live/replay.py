@@ -11,12 +11,11 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-import yaml
-
 from analysis.dataset import Run, RunFileError, read_run
 from rig.live.stream import Streamer
 from rig.live.wire import LiveTarget, RunLabel, campaign_facts
 from rig.stimulus.excitation import ChirpConfig
+from sim.schema.configfile import ConfigError, parse_data
 from sim.schema.runfile import run_files
 
 __all__ = ["ReplayError", "label_of", "replay", "replay_files"]
@@ -47,10 +46,10 @@ def label_of(run: Run) -> RunLabel:
     except RunFileError:
         run_id, level_index, level_n = run.path.stem, 1, math.nan
     try:
-        config = yaml.safe_load(run.config_yaml) or {}
+        config = parse_data(run.config_yaml, f"{run.path}: config_yaml") or {}
         chirp = config.get("chirp")
         sweep_s = ChirpConfig.model_validate(chirp).total_s if isinstance(chirp, dict) else None
-    except (yaml.YAMLError, ValueError, AttributeError):
+    except (ConfigError, ValueError, AttributeError):
         config, sweep_s = {}, None
     if sweep_s is None:
         sweep_s = len(run.samples) * run.cycle_s

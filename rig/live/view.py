@@ -38,7 +38,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-import yaml
 
 from rig.live.blueprint import run_path
 from rig.live.wire import (
@@ -50,6 +49,7 @@ from rig.live.wire import (
     write_frame,
 )
 from rig.loop.channels import COLUMN
+from sim.schema.configfile import ConfigError, parse_data
 
 if TYPE_CHECKING:
     from rig.loop.cycle import RunResult, StartRecord
@@ -88,8 +88,8 @@ def _campaign_facts(run_file: Path, run_id: str) -> dict:
         return {}
     try:
         text = Path(*parts[:-len(tail)], "campaign.yaml").read_text()
-        return campaign_facts(yaml.safe_load(text))
-    except (OSError, yaml.YAMLError):
+        return campaign_facts(parse_data(text, "campaign.yaml"))
+    except (OSError, ConfigError):
         return {}
 
 

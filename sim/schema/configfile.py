@@ -23,7 +23,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 __all__ = ["MAX_BYTES", "MAX_DEPTH", "MAX_VALUES", "ConfigError", "KeyProblems", "StrictModel",
-           "load_model", "parse_model", "read_text"]
+           "load_model", "parse_data", "parse_model", "read_text"]
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -192,8 +192,9 @@ def _line_of(path: Path_, lines: dict[Path_, int]) -> int:
     return 1
 
 
-def parse_model(text: str, model: type[M], source: str = "<string>") -> M:
-    """Parse YAML `text` into `model`; raise `ConfigError` listing every problem of the text."""
+def _parse(text: str, source: str) -> tuple[Any, _Builder]:
+    """YAML `text` read within the limits (size, aliases, nesting, tags) into plain data, and the
+    builder that knows each key's line; `ConfigError` for an empty, broken or hostile text."""
     _check_size(source, len(text.encode()))
     loader: _Loader | None = None
     try:
@@ -211,6 +212,22 @@ def parse_model(text: str, model: type[M], source: str = "<string>") -> M:
             loader.dispose()
     if builder.refused:
         raise ConfigError(source, builder.duplicates + builder.refused)
+    return data, builder
+
+
+def parse_data(text: str, source: str = "<string>") -> Any:
+    """YAML `text` as plain data (dicts, lists, scalars), read within the same limits as every
+    configuration file (a run file's configuration copy, say); `ConfigError` names the line.
+    Duplicate keys are refused as in `parse_model`."""
+    data, builder = _parse(text, source)
+    if builder.duplicates:
+        raise ConfigError(source, builder.duplicates)
+    return data
+
+
+def parse_model(text: str, model: type[M], source: str = "<string>") -> M:
+    """Parse YAML `text` into `model`; raise `ConfigError` listing every problem of the text."""
+    data, builder = _parse(text, source)
     lines = builder.lines
     problems = list(builder.duplicates)
     try:

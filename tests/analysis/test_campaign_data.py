@@ -121,6 +121,11 @@ def _craft(path: Path, how: str) -> None:
         elif how == "config_number":
             del f["start/config_yaml"]
             f["start/config_yaml"] = 5
+        elif how == "billion_laughs":  # 10^9 values through aliases: never expanded
+            lines = ["a0: &a0 [x, x, x, x, x, x, x, x, x, x]"]
+            lines += [f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]" for i in range(1, 9)]
+            del f["start/config_yaml"]
+            f["start/config_yaml"] = "\n".join(lines) + "\n"
         else:   # a YAML key replaced by another value, e.g. analysis=[1, 2]
             key, value = how.split("=")
             data = yaml.safe_load(text)
@@ -144,6 +149,7 @@ def _craft(path: Path, how: str) -> None:
     ("reference=[safe]", r"^bad run configuration: reference: expected a scenario name"),
     ("chirp.f_stop_hz=ten", r"^bad run configuration: chirp\.f_stop_hz: expected a finite "),
     ("config_number", r"^unreadable run file: .*config_yaml: expected text, got int$"),
+    ("billion_laughs", r"^bad run configuration: config_yaml: not YAML: config_yaml:\d+: .*alias"),
 ])
 def test_a_crafted_run_file_is_left_out_with_the_reason(recorded: Path, tmp_path: Path, how: str,
                                                         match: str) -> None:
