@@ -41,7 +41,7 @@ from rig.backends import coe
 from rig.backends.base import BackendError, BackendInfo, BusStats, Sample
 from rig.backends.bus_check import FoundSlave, compare_slaves
 from rig.backends.soem_socket import new_ethercat_sockets, set_nonblocking
-from sim.schema.bus import BusConfig, Offsets, SignalSpec, fixed_outputs
+from sim.schema.bus import BusConfig, CoeWrite, Offsets, SignalSpec, StatusBit, fixed_outputs
 from sim.schema.ethercat import INIT, OP, state_text
 
 __all__ = ["BusMismatch", "BusStats", "EthercatBackend", "scan"]
@@ -52,6 +52,7 @@ _OP_TRIES = 500
 _OP_POLL_US = 2000
 _SOEM_RET_US = 2000  # pysoem's default `ret` (its soem_config.c)
 _WHY_LOST = "no frame returned"
+_SET_COUNTER_FRAMES = 100  # frames the encoder has to acknowledge (or drop) a set counter
 _PROBE_TIMEOUT_US = 2000  # a slave's AL status read beside the cycle; at least receive_timeout_us
 _RECHECK_BAD = 5  # while bad cycles go on, read the states again every this many cycles
 
@@ -348,8 +349,43 @@ class EthercatBackend:
             m.receive_processdata(self.config.receive_timeout_us)  # type: ignore[union-attr]
             if m.state_check(pysoem.OP_STATE, _OP_POLL_US) == pysoem.OP_STATE:  # type: ignore
                 self._in_op = True
+                if self._disp.spec.set_counter is not None:
+                    self._set_counter()
                 return
         self._raise_states("did not reach OP")
+
+    def _set_counter(self) -> None:
+        """The bus file's `set_counter`, in OP before the first cycle: the request bit raised
+        with the count until the encoder's done bit is set, then dropped until it clears
+        (`BackendError` naming the bit after `_SET_COUNTER_FRAMES` frames); the counter is then
+        taken afresh (its first count: the one set)."""
+        m, d, cfg = self._master, self._disp, self.config
+        spec = d.spec.set_counter
+        assert m is not None and spec is not None
+        index = cfg.slave_index(d.spec.slave)
+        where = f"signals.displacement.set_counter of slave {index + 1} ({cfg.slaves[index].name})"
+        size = len(d.slave.output)  # type: ignore[attr-defined]
+        base = self._fixed.get(index, bytes(size))
+        try:
+            raised = fixed_outputs([CoeWrite(object=spec.request, type="u8", value=1),
+                                    CoeWrite(object=spec.value, type="u32", value=spec.count)],
+                                   self._mapping(m.slaves, index, True), size, where)  # type: ignore
+            byte, bit = StatusBit(name="set counter done", object=spec.done).place(
+                self._mapping(m.slaves, index, False), where)  # type: ignore[attr-defined]
+        except ValueError as exc:
+            raise BackendError(f"EtherCAT on {self.interface}: {exc}") from None
+        for image, done in ((bytes(a | b for a, b in zip(base, raised, strict=True)), 1),
+                            (base, 0)):
+            d.slave.output = image  # type: ignore[attr-defined]
+            for _ in range(_SET_COUNTER_FRAMES):
+                m.send_processdata()  # type: ignore[attr-defined]
+                m.receive_processdata(cfg.receive_timeout_us)  # type: ignore[attr-defined]
+                if d.slave.input[byte] >> bit & 1 == done:  # type: ignore[attr-defined]
+                    break
+            else:
+                raise BackendError(f"EtherCAT on {self.interface}: {where}: {spec.done} not "
+                                   f"{done} after {_SET_COUNTER_FRAMES} frames")
+        self._raw_counter = None
 
     # -- the cycle ----------------------------------------------------------------------------
     def exchange(self, drive_v: float) -> Sample:

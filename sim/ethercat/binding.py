@@ -14,8 +14,10 @@ FRF is unchanged).
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable
 from typing import Protocol
 
+from sim.ethercat.encoder import SetCounter
 from sim.ethercat.esc import SlaveController
 from sim.ethercat.load_cell import LoadCell
 from sim.ethercat.sii import INPUT_SM_START
@@ -125,17 +127,32 @@ def _find(config: BusConfig, key: str, slaves: list[SlaveController]
     return next((s for s in slaves if s.terminal.name == name), None)
 
 
-def load_cell_for(slave: SlaveController, cycle_s: float) -> LoadCell:
-    """The measurement chain of the EL3356 `slave` (`sim.ethercat.load_cell`), placed in its
-    images wherever the PDO assignment puts its objects."""
+def _offsets(slave: SlaveController) -> Callable[[], tuple[Offsets, Offsets]]:
+    """() -> (inputs, outputs): where `slave`'s assigned PDOs put each object now."""
 
     def offsets() -> tuple[Offsets, Offsets]:
         return tuple(pdo_offsets([(e.index, e.subindex, e.bits) for p in pdos for e in p.entries])
                      for pdos in (slave.inputs, slave.outputs))  # type: ignore[return-value]
 
+    return offsets
+
+
+def load_cell_for(slave: SlaveController, cycle_s: float) -> LoadCell:
+    """The measurement chain of the EL3356 `slave` (`sim.ethercat.load_cell`), placed in its
+    images wherever the PDO assignment puts its objects."""
     return LoadCell(slave.od, cycle_s, slave.terminal.load_cell_update_s or 0.0,
                     capacity_n=LOAD_CELL_CAPACITY_N, rated_mv_v=LOAD_CELL_RATED_MV_V,
-                    weight=el3356_weight, offsets=offsets)
+                    weight=el3356_weight, offsets=_offsets(slave))
+
+
+def _set_counter_for(entry: _Entry) -> SetCounter | None:
+    """The set-counter handshake of an EL5101 carrying a counter signal (else None)."""
+    if not (entry.spec.counter and entry.slave.terminal.name.startswith("EL5101")):
+        return None
+    lo, hi = entry.spec.type_range()
+    handshake = SetCounter(hi - lo + 1, _offsets(entry.slave))
+    entry.slave.od.listeners.append(handshake.place)
+    return handshake
 
 
 class ProcessBinding:
@@ -164,6 +181,7 @@ class ProcessBinding:
         force_slave = None if self._force is None else self._force.slave
         self._cell = (load_cell_for(force_slave, config.cycle_s) if force_slave is not None
                       and force_slave.terminal.load_cell_update_s is not None else None)
+        self._set_counter = None if self._disp is None else _set_counter_for(self._disp)
         self.plant = plant
         self.steps = 0
         self.drive_v = 0.0
@@ -183,7 +201,13 @@ class ProcessBinding:
         if cell is not None:  # the EL3356 measures as its settings say, not as the bus file
             s = self._force.slave  # type: ignore[union-attr]
             cell.step(force, s.mem, INPUT_SM_START, s.output_image())
-        for e, value in ((None if cell else self._force, force), (self._disp, displacement)):
-            if e is not None and e.address is not None:
-                e.fmt.pack_into(e.slave.mem, e.address, e.count(value))
+        if cell is None and (e := self._force) is not None and e.address is not None:
+            e.fmt.pack_into(e.slave.mem, e.address, e.count(force))
+        if (e := self._disp) is not None and e.address is not None:
+            count, handshake = e.count(displacement), self._set_counter
+            if handshake is not None:  # the EL5101's counter, as "set counter" left it
+                count = handshake.count(count, e.slave.mem, INPUT_SM_START,
+                                        e.slave.output_image())
+                count -= handshake.span if count > e.spec.type_range()[1] else 0
+            e.fmt.pack_into(e.slave.mem, e.address, count)
         self.steps += 1

@@ -27,8 +27,8 @@ from pydantic import Field, model_validator
 from sim.schema.configfile import KeyProblems, StrictModel, load_model
 
 __all__ = ["COE_TYPES", "ENTRY_TYPES", "BusConfig", "CoeRead", "CoeWrite", "Offsets",
-           "SignalSpec", "Signals", "SlaveSpec", "StatusBit", "dac_safe_state_objects",
-           "fixed_outputs", "load_bus", "parse_object", "pdo_offsets"]
+           "SetCounterSpec", "SignalSpec", "Signals", "SlaveSpec", "StatusBit",
+           "dac_safe_state_objects", "fixed_outputs", "load_bus", "parse_object", "pdo_offsets"]
 
 ENTRY_TYPES: dict[str, str] = {"u8": "<B", "s8": "<b", "u16": "<H", "s16": "<h", "u32": "<I",
                                "s32": "<i"}
@@ -173,6 +173,18 @@ class StatusBit(StrictModel):
         return bit // 8, bit % 8
 
 
+class SetCounterSpec(StrictModel):
+    """The counter set at bring-up, before the first cycle (EL5101 "set counter"): the output bit
+    `request` (0x7010:03) raised with `count` in the output entry `value` (0x7010:11) until the
+    input bit `done` (0x6010:03) acknowledges it, then dropped; the run's displacement then starts
+    at `count` x scale + offset whatever the counter held before."""
+
+    request: ObjectRef
+    value: ObjectRef
+    done: ObjectRef
+    count: Annotated[int, Field(ge=0)] = 0
+
+
 class SignalSpec(StrictModel):
     """One process-data entry and its calibration: SI value = count * scale + offset.
 
@@ -192,6 +204,7 @@ class SignalSpec(StrictModel):
     counter: bool = False
     range: tuple[int, int] | None = None
     status: list[StatusBit] = Field(default_factory=list)  # inputs only
+    set_counter: SetCounterSpec | None = None  # a counter input only
 
     @model_validator(mode="after")
     def _values(self) -> SignalSpec:
@@ -206,6 +219,12 @@ class SignalSpec(StrictModel):
             if not lo <= r0 < r1 <= hi:
                 problems.append((("range",), f"expected lo < hi within the {self.type} range "
                                  f"[{lo}, {hi}]", list(self.range)))
+        if self.set_counter is not None and not self.counter:
+            problems.append((("set_counter",), "expected a counter (counter: true)",
+                             self.set_counter.request))
+        if self.set_counter is not None and self.set_counter.count > hi:
+            problems.append((("set_counter", "count"), f"expected a count within [0, {hi}]",
+                             self.set_counter.count))
         if problems:
             raise KeyProblems(problems)
         return self

@@ -133,3 +133,34 @@ def test_a_lost_frame_at_the_watchdog_registers_is_sent_again_then_named():
     with pytest.raises(BackendError, match=r"slave EL4132: no answer to register 0x0400 "
                                            r"\(3 frames lost, 2000 us each\)"):
         _set_watchdog(_LossySlave(lost=3), 100.0, 2000)
+
+
+SET_COUNTER = {"    counter: true          # wraps within a run: the master unwraps it\n":
+               "    counter: true          # wraps within a run: the master unwraps it\n"
+               '    set_counter: {request: "0x7010:03", value: "0x7010:11", done: "0x6010:03"}\n'}
+
+
+@pytest.mark.parametrize("zeroed", [False, True])
+def test_the_encoder_is_set_at_bring_up_so_any_start_position_reads_from_0(link, emulate,
+                                                                            bus_file, zeroed):
+    # an EL5101 left at 30 000 counts by earlier runs (1.5 m): the first count is taken as it is
+    # (within half the counter's span of 0), unless the bus file sets the counter at bring-up
+    bus = bus_file(**SET_COUNTER) if zeroed else bus_file()
+    emulate(bus, "--encoder-counts", "30000")
+    backend, _ = _open(link, bus)
+    displacements = [backend.exchange(1.0).displacement_m for _ in range(20)]
+    backend.close()
+    expected = 2e-3 + (0.0 if zeroed else 30_000 * 5e-5)  # 1 V: 2 N, 2 mm; one cycle late
+    assert displacements[-1] == pytest.approx(expected, abs=5e-5)
+
+
+def test_a_set_counter_the_encoder_does_not_acknowledge_refuses_the_bus(link, emulate, bus_file):
+    wrong = {k: v.replace('done: "0x6010:03"', 'done: "0x6010:04"') for k, v in
+             SET_COUNTER.items()}  # counter underflow: never set here
+    bus = bus_file(**wrong)
+    emulate(bus)
+    backend, _ = _open(link, bus)
+    with pytest.raises(BackendError, match=r"signals\.displacement\.set_counter of slave 3 "
+                                           r"\(EL5101\): 0x6010:04 not 1 after 100 frames"):
+        backend.exchange(0.0)
+    backend.close()

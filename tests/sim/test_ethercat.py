@@ -8,7 +8,7 @@ import struct
 
 import pytest
 
-from sim.ethercat.binding import LinearPlant, ProcessBinding
+from sim.ethercat.binding import LinearPlant, OffsetPlant, ProcessBinding
 from sim.ethercat.esc import SlaveController
 from sim.ethercat.faults import FaultError, FaultInjector, LoseFrames, PullCable, parse_fault
 from sim.ethercat.frames import (
@@ -338,6 +338,41 @@ def test_malformed_frames_are_refused():
 
 
 # -- binding -------------------------------------------------------------------------------------
+@pytest.mark.parametrize("legacy", [False, True])
+def test_the_encoder_is_loaded_by_set_counter_and_acknowledges_it(legacy):
+    # EL5101: a rising "set counter" (0x7010:03; legacy CB.2 of 0x7000:01) loads the set-counter
+    # value (0x7010:11; 0x7000:02); "set counter done" (0x6010:03; status bit 2) while it is held
+    config = load_bus(REFERENCE)
+    seg = _segment("EK1100", "EL3356-0010", "EL5101", "EL4132")
+    encoder = seg.slaves[2]
+    if legacy:
+        _request(seg, PRE_OP)
+        for index, pdo in ((0x1C12, 0x1600), (0x1C13, 0x1A00)):
+            encoder.od.download(index, 0, b"\x00")
+            encoder.od.download(index, 1, struct.pack("<H", pdo))
+            encoder.od.download(index, 0, b"\x01")
+        config = parse_model(_bus(**{'object: "0x6010:11"    # Counter value':
+                                     'object: "0x6000:02"'}), BusConfig)
+    _configure(seg)
+    for state in (PRE_OP, SAFE_OP, OP):
+        _request(seg, state)
+    binding = ProcessBinding(config, seg.slaves, OffsetPlant(LinearPlant(), 40_000 * 5e-5))
+    at, ctrl = (1, "<BH") if legacy else (2, "<HH")  # the counter's byte; the control's layout
+
+    def cycle(set_counter: bool, value: int, drive_count: int = 0) -> tuple[int, int]:
+        control = struct.pack(ctrl, set_counter << 2, value)
+        _send(seg, (LWR, 0, bytes(2) + control + struct.pack("<hh", drive_count, 0)))
+        binding.step()
+        image = encoder.mem[INPUT_SM_START:INPUT_SM_START + encoder.input_bytes]
+        return image[0] >> 2 & 1, struct.unpack_from("<H", image, at)[0]
+
+    assert cycle(False, 0) == (0, 40_000)  # kept from earlier runs
+    assert cycle(True, 123) == (1, 123)    # set, acknowledged
+    assert cycle(True, 500) == (1, 123)    # no new edge: not set again
+    assert cycle(False, 0) == (0, 123)     # request dropped: done cleared
+    assert cycle(False, 0, 3277) == (0, 123 + 40)  # 1 V: 2 N, 2 mm, 40 counts on from there
+
+
 def test_binding_inverts_the_calibration_and_steps_once_per_call():
     config = load_bus(REFERENCE)
     seg = _segment("EK1100", "EL3356-0010", "EL5101", "EL4132")
