@@ -5,7 +5,8 @@ output image as it acts on the world (the written counts in OP, the safe state o
 advances one cycle with it held, and the measured force (N) and displacement (m) go into the
 inputs: an EL3356 measures the force as its own settings say (`sim.ethercat.load_cell`: filter,
 update, weight calculation, status), any other input and the encoder with the rig file's
-calibration inverted (saturated to the entry's range, the encoder counter wrapping). The next
+calibration inverted (saturated to the entry's range, the encoder counter wrapping and set by its
+"set counter": `sim.ethercat.encoder`). The next
 frame reads them: the inputs a frame returns were latched before its outputs act, as on a real
 bus, so the samples lag the in-process backend's by one cycle (force and displacement alike: the
 FRF is unchanged).
