@@ -108,13 +108,18 @@ def baseline(root: Path) -> float:
     return time.perf_counter() - start
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def campaign_parser(description: str) -> argparse.ArgumentParser:
+    """Options of the synthetic paper campaign: levels, repetitions, chirp length (s), workers."""
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--levels", type=int, default=7)
     parser.add_argument("--reps", type=int, default=15)
     parser.add_argument("--seconds", type=float, default=100.0)
     parser.add_argument("--workers", type=int, default=2)
-    args = parser.parse_args()
+    return parser
+
+
+def main() -> None:
+    args = campaign_parser(__doc__.splitlines()[0]).parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp) / "campaign"
         t0 = time.perf_counter()

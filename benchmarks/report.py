@@ -10,7 +10,6 @@ whether the targets (< 10 s, < 10 MB) are met.
 
 from __future__ import annotations
 
-import argparse
 import json
 import shutil
 import statistics
@@ -18,7 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from analyze import write_campaign  # benchmarks/analyze.py, the synthetic paper campaign
+from analyze import campaign_parser, write_campaign  # benchmarks/analyze.py: the paper campaign
 from plotly.offline import get_plotlyjs
 
 from analysis.campaign_data import RunSettings, scan_campaign
@@ -27,11 +26,7 @@ from analysis.study import analyze
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--levels", type=int, default=7)
-    parser.add_argument("--reps", type=int, default=15)
-    parser.add_argument("--seconds", type=float, default=100.0)
-    parser.add_argument("--workers", type=int, default=2)
+    parser = campaign_parser(__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--keep", type=Path, help="copy the report here (to look at it)")
     args = parser.parse_args()
