@@ -8,8 +8,9 @@ Any folder works: every `*.h5` below it (the campaign's `aside/` excepted, it ho
 runs set aside before a rerun) is one run, grouped by its own metadata (`scenario`, `level_n`,
 `repetition`, `run_id`, `friction_force_n`, `damaged`, as `rig.campaign` writes them) and its
 resolved configuration (`analysis`, `reference`, `chirp`). Runs are read one at a time, each in a
-worker process when `workers > 1`, and reduced there to the run's FRF over the excited band: a
-campaign's samples are never held at once.
+worker process when `workers > 1` or on a cluster's worker (`sim.schema.executor`, by absolute
+path), and reduced there to the run's FRF over the excited band: a campaign's samples are never
+held at once.
 
 A run is left out, with its reason, when its file is unreadable (corrupt, truncated, not a run
 file), it lacks scenario or level metadata, it is incomplete or aborted, its force or displacement
@@ -23,7 +24,6 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Mapping
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -41,6 +41,7 @@ from analysis.defaults import (
 )
 from analysis.frf import Estimator, FrfError, FrfEstimate, frf_with_coherence
 from analysis.run_config import RunConfig, run_config
+from sim.schema.executor import Executor, LocalExecutor, Progress
 from sim.schema.runfile import run_files
 
 __all__ = ["CampaignData", "CampaignDataError", "RunRecord", "RunSettings", "read_record",
@@ -172,21 +173,20 @@ class CampaignData:
 
 
 def scan_campaign(root: str | Path, settings: RunSettings = RunSettings(), *,
-                  workers: int | None = None) -> CampaignData:
-    """Reduce every run file below `root` (path order) on `workers` processes (default one per
-    core, never more than files); 1 reads them in this process."""
+                  workers: int | None = None, executor: Executor | None = None,
+                  progress: Progress | None = None) -> CampaignData:
+    """Reduce every run file below `root` (path order) on `executor`, default `workers` local
+    processes (one per core, never more than files; 1 reads them in this process). A cluster's
+    workers read the files where this host does: each must see them (checked first)."""
     try:
         files = run_files(root)
     except RunFileError as exc:
         raise CampaignDataError(str(exc)) from None
-    n = max(1, min(workers or os.cpu_count() or 1, len(files)))
-    base = Path(root) if Path(root).is_dir() else Path(root).parent
-    if n == 1:
-        records = [read_record(p, settings, base) for p in files]
-    else:
-        with ProcessPoolExecutor(n) as pool:
-            records = list(pool.map(read_record, files, [settings] * len(files),
-                                    [base] * len(files)))
+    base = (Path(root) if Path(root).is_dir() else Path(root).parent).absolute()
+    files = [p.absolute() for p in files]  # a worker's cwd is not this one's
+    executor = executor or LocalExecutor(workers or os.cpu_count() or 1)
+    executor.check_visible(files)
+    records = executor.map(read_record, [(p, settings, base) for p in files], progress)
     return CampaignData(root=Path(root), runs=tuple(records))
 
 

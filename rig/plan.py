@@ -13,7 +13,6 @@ difference noisier (eps is then biased up where the damage does little).
 from __future__ import annotations
 
 import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +24,7 @@ from rig.config import Campaign
 from rig.stimulus.excitation import ChirpConfig
 from sim.plant import Plant
 from sim.plant_config import PlantConfig
+from sim.schema.executor import Executor, LocalExecutor, Progress
 
 __all__ = ["PlanError", "PlanResult", "chirp_force", "open_loop_frf", "predict"]
 
@@ -77,13 +77,16 @@ def open_loop_frf(config: PlantConfig, scenario: str, level_n: float, seed: int,
                               resolution_hz=resolution_hz)
 
 
-def _run(job: tuple) -> tuple[str, float, str, FrfEstimate]:
+def _run(*job: object) -> tuple[str, float, str, FrfEstimate]:
     scenario, level_n, seed = job[1], job[2], job[3]
     return scenario, level_n, f"{scenario}/{level_n:g}N/seed{seed}", open_loop_frf(*job)
 
 
-def predict(campaign: Campaign, *, seeds: int = 3, workers: int | None = None) -> PlanResult:
-    """The predicted Eq. (28) test of every damaged scenario against the reference, per level."""
+def predict(campaign: Campaign, *, seeds: int = 3, workers: int | None = None,
+            executor: Executor | None = None, progress: Progress | None = None) -> PlanResult:
+    """The predicted Eq. (28) test of every damaged scenario against the reference, per level,
+    its runs on `executor` (default `workers` local processes, one per core); the same for any
+    executor (each run's seed is its own, results are taken in run order)."""
     spec = campaign.spec
     if spec.rig.backend != "sim" or spec.rig.plant is None:
         raise PlanError(f"rig.backend: expected 'sim' with a plant file for a prediction, got "
@@ -98,12 +101,7 @@ def predict(campaign: Campaign, *, seeds: int = 3, workers: int | None = None) -
              + li * 100 + r, spec.chirp, band, resolution)
             for si, name in enumerate(names) for li, q in enumerate(spec.levels_n)
             for r in range(seeds)]
-    n = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
-    if n == 1:
-        runs = [_run(j) for j in jobs]
-    else:
-        with ProcessPoolExecutor(n) as pool:
-            runs = list(pool.map(_run, jobs))
+    runs = (executor or LocalExecutor(workers or os.cpu_count() or 1)).map(_run, jobs, progress)
     by: dict[tuple[str, float], dict[str, FrfEstimate]] = {}
     for scenario, level_n, label, estimate in runs:
         by.setdefault((scenario, level_n), {})[label] = estimate

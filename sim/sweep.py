@@ -6,7 +6,8 @@ grid is traversed in the given order and each point starts from the previous one
 `start="rest"` every point starts from rest. For mu = 1 the steady state is unique and the grid is
 split into independent pieces for the workers (each piece starts from rest, then continues); for
 mu > 1, where the branch followed matters, each beta is one task, so the result never depends on
-`workers`. A point that does not converge is not continued from. `rho_grid` builds a grid that
+`workers`. The pieces run on local processes or on a cluster (`sim.schema.executor`), in the
+same order. A point that does not converge is not continued from. `rho_grid` builds a grid that
 is dense around the resonances and anti-resonances of the frictionless and fully-stuck systems.
 """
 
@@ -14,7 +15,6 @@ from __future__ import annotations
 
 import itertools
 import math
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,6 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from sim.linear import checked_grid, frf, modes, stuck_frf
 from sim.model import Chain, ModelError
+from sim.schema.executor import Executor, LocalExecutor
 from sim.steady import SteadyState, steady_state
 
 __all__ = ["Sweep", "rho_grid", "sweep"]
@@ -67,8 +68,10 @@ def _solve_piece(chain: Chain, rho: NDArray[np.float64], beta: float, start: str
 
 
 def sweep(chain: Chain, rho: ArrayLike, beta: ArrayLike, *, start: str = "continuation",
-          workers: int = 2) -> Sweep:
-    """Steady states at every (beta, rho), on `workers` processes (1: in this process)."""
+          workers: int = 2, executor: Executor | None = None) -> Sweep:
+    """Steady states at every (beta, rho), on `workers` processes (1: in this process) or on
+    `executor`. `workers` also sets how the grid is split, so a cluster's result is that of
+    `workers` local processes, whatever its number of workers."""
     rho_values = checked_grid(rho, "rho", 0.0, strict=True)
     beta_values = checked_grid(beta, "beta", 0.0, strict=False)
     if start not in _STARTS:
@@ -80,13 +83,8 @@ def sweep(chain: Chain, rho: ArrayLike, beta: ArrayLike, *, start: str = "contin
         max(1, math.ceil(_TASKS_PER_WORKER * workers / beta_values.size))
     bounds = np.linspace(0, rho_values.size, min(pieces, rho_values.size) + 1).astype(int)
     tasks = [(float(b), lo, hi) for b in beta_values for lo, hi in itertools.pairwise(bounds)]
-    if workers == 1:
-        results = [_solve_piece(chain, rho_values[lo:hi], b, start) for b, lo, hi in tasks]
-    else:
-        with ProcessPoolExecutor(max_workers=int(workers)) as pool:
-            futures = [pool.submit(_solve_piece, chain, rho_values[lo:hi], b, start)
-                       for b, lo, hi in tasks]
-            results = [f.result() for f in futures]
+    results = (executor or LocalExecutor(int(workers))).map(
+        _solve_piece, [(chain, rho_values[lo:hi], b, start) for b, lo, hi in tasks])
     states = [s for piece in results for s in piece]
     shape = (beta_values.size, rho_values.size)
     fully_stuck = None

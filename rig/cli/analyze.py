@@ -14,6 +14,9 @@ campaign); 3 partial result: the outputs are written but some runs, levels or co
 left out (listed on stderr and in the report), a run of another campaign than the folder's
 manifest among them (`--include-foreign` uses such runs, each named in a note).
 A found DATA_DIR/plan.json that is unreadable or of another campaign is a warning, not a problem.
+With `--cluster ADDRESS` (or RIG_CLUSTER) a Dask cluster's workers read the run files, which must be
+on storage each of them sees (checked first, exit 2), and return the FRFs; this host writes every
+output (docs/cluster.md).
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from rig.cli.common import JsonOption, fail, input_errors, new_file
+from rig.cli.common import ClusterOption, JsonOption, fail, input_errors, new_file, task_progress
 
 if TYPE_CHECKING:
     from analysis.planned import PlanComparison
@@ -113,6 +116,7 @@ def analyze(
         include_foreign: Annotated[bool, typer.Option(
             "--include-foreign", help="Use runs of another campaign than the folder's manifest "
                                       "(default: left out, a partial result).")] = False,
+        cluster: ClusterOption = None,
 ) -> None:
     """Analyse recorded runs: FRF per scenario and level, damage z-test of Eq. (28), report."""
     with input_errors():
@@ -120,6 +124,7 @@ def analyze(
         from analysis.study import StudyOptions
         from analysis.study import analyze as run_study
         from rig.manifest import ANALYSIS
+        from sim.schema.executor import open_executor
 
         _choice("--estimator", estimator, ("H1", "H2"))
         _choice("--spread", spread, ("magnitude", "db", "complex"))
@@ -129,7 +134,9 @@ def analyze(
                                max_control_error_db=max_control_error,
                                min_coherence=min_coherence, campaign_identity=identity,
                                include_foreign=include_foreign)  # type: ignore[arg-type]
-        data = scan_campaign(data_dir, settings, workers=workers)
+        with open_executor(cluster, workers) as executor:
+            data = scan_campaign(data_dir, settings, executor=executor,
+                                 progress=task_progress("rig analyze"))
         unknown = sum(r.used and not r.campaign_identity for r in data.runs)
         if identity is not None and unknown:
             warnings.append(f"{unknown} run(s) without a campaign identity (written before rig "

@@ -8,7 +8,9 @@ writers are imported inside the commands.
 from __future__ import annotations
 
 import re
-from collections.abc import Iterator
+import sys
+import time
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated, Any, NoReturn
@@ -18,6 +20,7 @@ from typer.core import TyperCommand
 
 __all__ = [
     "EXIT_INPUT",
+    "ClusterOption",
     "CsvOption",
     "JsonOption",
     "MultiValueCommand",
@@ -27,6 +30,7 @@ __all__ = [
     "input_errors",
     "new_file",
     "spread_values",
+    "task_progress",
 ]
 
 EXIT_INPUT = 2
@@ -150,3 +154,25 @@ def emit(result: object, json_path: Path | None, csv_path: Path | None,
     for path in (json_path, csv_path, plot_path):
         if path is not None:
             typer.echo(f"wrote {path}", err=True)
+
+
+ClusterOption = Annotated[str | None, typer.Option(
+    "--cluster", metavar="ADDRESS",
+    help="Run the tasks on the Dask scheduler at ADDRESS (e.g. tcp://scheduler.lab:8786; "
+         "default: $RIG_CLUSTER, else local processes; docs/cluster.md).", show_default=False)]
+
+
+def task_progress(label: str) -> Callable[[int, int], None]:
+    """A progress callback for an executor's tasks: `label: done/total tasks, ETA` on stderr,
+    rewritten in place, when stderr is a terminal (else silent, as in logs and tests)."""
+    start = time.monotonic()
+    shown = sys.stderr.isatty()
+
+    def report(done: int, total: int) -> None:
+        if not shown:
+            return
+        eta = (time.monotonic() - start) / done * (total - done)
+        end = "\n" if done == total else ""
+        typer.echo(f"\r{label}: {done}/{total} tasks, ETA {eta:.0f} s  {end}", err=True, nl=False)
+
+    return report

@@ -4,9 +4,12 @@ From the campaign's plant model alone (`rig.plan`: seeded open-loop runs of the 
 tested as `rig analyze` tests the measured ones). Prints one row per damaged scenario and level
 and keeps the prediction as `plan.json` in the campaign folder (`--out`, default the campaign's,
 as `rig acquire`), where `rig analyze` finds it and sets it beside the measurement; `--json FILE`
-writes the same file elsewhere too. A folder of another campaign is refused before any run.
+writes the same file elsewhere too. The runs go to local processes, or with `--cluster ADDRESS`
+(or RIG_CLUSTER) to a Dask cluster's workers, which return the FRFs: this host writes plan.json.
+A folder of another campaign is refused before any run.
 
-Exit codes: 0 done, 1 an unexpected failure, 2 bad input (the campaign file, not a simulated rig).
+Exit codes: 0 done, 1 an unexpected failure, 2 bad input (the campaign file, not a simulated rig,
+a cluster that does not answer or whose workers have another rig).
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ from typing import Annotated
 
 import typer
 
-from rig.cli.common import JsonOption, input_errors
+from rig.cli.common import ClusterOption, JsonOption, input_errors, task_progress
 
 __all__ = ["plan", "register"]
 
@@ -36,6 +39,7 @@ def plan(
                           "or out/<name>, as rig acquire).", file_okay=False,
             show_default=False)] = None,
         json: JsonOption = None,
+        cluster: ClusterOption = None,
 ) -> None:
     """Predict eps of Eq. (28) and the decision per scenario and level from the plant model."""
     with input_errors():
@@ -43,12 +47,15 @@ def plan(
         from rig.config import load_campaign
         from rig.manifest import campaign_identity, check_plan_folder
         from rig.plan import predict
+        from sim.schema.executor import open_executor
 
         campaign = load_campaign(campaign_file)
         spec = campaign.spec
         folder = out or campaign.output
         check_plan_folder(folder, spec.name)
-        result = predict(campaign, seeds=seeds, workers=workers)
+        with open_executor(cluster, workers) as executor:
+            result = predict(campaign, seeds=seeds, executor=executor,
+                             progress=task_progress("rig plan"))
         document = plan_document(
             result.detections, seeds=result.seeds, threshold=result.threshold,
             confidence=spec.analysis.confidence, band_hz=spec.analysis.band_hz, name=spec.name,

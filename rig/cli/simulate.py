@@ -13,6 +13,7 @@ from typing import Annotated, Any
 import typer
 
 from rig.cli.common import (
+    ClusterOption,
     CsvOption,
     JsonOption,
     MultiValueCommand,
@@ -63,6 +64,14 @@ def parse_grid(tokens: list[str] | None, option: str) -> Any:
         raise typer.BadParameter(f"expected numbers, got {exc}", param_hint=f"'{option}'") from None
 
 
+def _executor(cluster: str | None) -> Any:
+    """The sweeps' executor: the cluster of --cluster or RIG_CLUSTER, else two local processes
+    (the sweeps' split, `sim.sweep`); the workers return the points, this host writes the files."""
+    from sim.schema.executor import open_executor
+
+    return open_executor(cluster, workers=2)
+
+
 def _load(config: Path) -> Any:
     from sim.model_config import load_model_file
 
@@ -89,15 +98,19 @@ def regimes(config: ConfigArgument, rho: RhoOption = None,
             refine: Annotated[bool, typer.Option(
                 "--refine", help="Refine the rho range around resonances (default uniform).")
             ] = False,
-            json: JsonOption = None, csv: CsvOption = None, plot: PlotOption = None) -> None:
+            json: JsonOption = None, csv: CsvOption = None, plot: PlotOption = None,
+            cluster: ClusterOption = None) -> None:
     """Fig. 2(b): the regime of the exact steady state (continuous, stick-slip, stuck) on a
     (rho, beta) grid, with the linear breakaway frequencies and beta_lim. Default rho: 120
     uniform points from rho_f / 120 to rho_f."""
     with input_errors():
         from rig.studies.simulate import regime_study
 
-        emit(regime_study(_load(config), parse_grid(rho, "--rho"), parse_grid(beta, "--beta"),
-                          refine=refine), json, csv, plot)
+        model = _load(config)
+        with _executor(cluster) as executor:
+            study = regime_study(model, parse_grid(rho, "--rho"), parse_grid(beta, "--beta"),
+                                 refine=refine, executor=executor)
+        emit(study, json, csv, plot)
 
 
 @app.command(cls=MultiValueCommand)
@@ -114,15 +127,19 @@ def transmissibility(
         system: Annotated[str, typer.Option(
             "--system", help="Which chain: safe or damaged.")] = "safe",
         uniform: UniformOption = False,
-        json: JsonOption = None, csv: CsvOption = None, plot: PlotOption = None) -> None:
+        json: JsonOption = None, csv: CsvOption = None, plot: PlotOption = None,
+        cluster: ClusterOption = None) -> None:
     """Fig. 3: steady-state transmissibility (first harmonic, x k / Q0) of one DOF per beta, with
     the frictionless and fully-stuck ones."""
     with input_errors():
         from rig.studies.simulate import transmissibility_study
 
-        emit(transmissibility_study(_load(config), parse_grid(beta, "--beta"),
-                                    parse_grid(rho, "--rho"), dof=dof, system=system,
-                                    refine=not uniform), json, csv, plot)
+        model = _load(config)
+        with _executor(cluster) as executor:
+            study = transmissibility_study(model, parse_grid(beta, "--beta"),
+                                           parse_grid(rho, "--rho"), dof=dof, system=system,
+                                           refine=not uniform, executor=executor)
+        emit(study, json, csv, plot)
 
 
 @app.command(cls=MultiValueCommand)
@@ -140,12 +157,16 @@ def damage(
             "--difference", help="|X_S - X_D| as: complex (modulus of the complex difference), "
                                  "magnitude (difference of magnitudes) or db.")] = "complex",
         uniform: UniformOption = False,
-        json: JsonOption = None, csv: CsvOption = None, plot: PlotOption = None) -> None:
+        json: JsonOption = None, csv: CsvOption = None, plot: PlotOption = None,
+        cluster: ClusterOption = None) -> None:
     """Figs. 6-13: safe vs damaged driven-point transmissibility per beta, the error of Eq. (27)
     and the normalized error (over the frictionless error), frictionless and fully stuck too."""
     with input_errors():
         from rig.studies.simulate import damage_study
 
-        emit(damage_study(_load(config), parse_grid(beta, "--beta"), parse_grid(rho, "--rho"),
-                          band=band, difference=difference, refine=not uniform),
-             json, csv, plot)
+        model = _load(config)
+        with _executor(cluster) as executor:
+            study = damage_study(model, parse_grid(beta, "--beta"), parse_grid(rho, "--rho"),
+                                 band=band, difference=difference, refine=not uniform,
+                                 executor=executor)
+        emit(study, json, csv, plot)

@@ -35,6 +35,7 @@ from rig.studies.grids import (
 from sim import linear
 from sim.model import Chain
 from sim.model_config import Model
+from sim.schema.executor import Executor
 from sim.sweep import Sweep, sweep
 
 __all__ = [
@@ -154,7 +155,7 @@ def _paper_xi_star(chain: Chain) -> float | None:
 
 
 def regime_study(model: Model, rho: Grid = None, beta: Grid = None, *,
-                 refine: bool = False) -> RegimeStudy:
+                 refine: bool = False, executor: Executor | None = None) -> RegimeStudy:
     """Regimes of the safe chain on rho x beta (default: `DEFAULT_REGIME_POINTS`, rho uniform
     from rho_f / n to rho_f of the default band, beta geometric from 0.05 to 1.5 beta_lim)."""
     chain = model.safe
@@ -167,7 +168,7 @@ def regime_study(model: Model, rho: Grid = None, beta: Grid = None, *,
         limit = linear.beta_lim(chain)
         beta = Span(0.05, 1.5 * limit if math.isfinite(limit) else 100.0, n_beta)
     betas = beta_values(beta, ())
-    sw = sweep(chain, rho_grid, betas)
+    sw = sweep(chain, rho_grid, betas, executor=executor)
     linear_map = linear.regime_map(chain, rho_grid, betas)
     overlay = linear.regime_map(chain, rho_grid, np.geomspace(
         max(float(betas.min()), 1e-3), float(betas.max()), OVERLAY_BETAS))
@@ -232,7 +233,8 @@ class TransmissibilityStudy:
 
 def transmissibility_study(model: Model, beta: Grid = None, rho: Grid = None, *,
                            dof: int | None = None, system: str = "safe",
-                           refine: bool = True) -> TransmissibilityStudy:
+                           refine: bool = True, executor: Executor | None = None
+                           ) -> TransmissibilityStudy:
     """Transmissibility of one DOF (1-based `dof`, default the driven one) of the `system`
     ("safe" or "damaged") chain for each beta (default Fig. 3's)."""
     if system not in ("safe", "damaged"):
@@ -241,7 +243,7 @@ def transmissibility_study(model: Model, beta: Grid = None, rho: Grid = None, *,
     index = dof_index(chain, dof)
     betas = beta_values(beta, DEFAULT_TRANSMISSIBILITY_BETAS)
     rho_grid = rho_values(rho, [chain], refine=refine)
-    sw = sweep(chain, rho_grid, betas)
+    sw = sweep(chain, rho_grid, betas, executor=executor)
     stuck = (linear.stuck_frf(chain, rho_grid)[:, index]
              if stuck_or_none(chain) is not None else None)
     return TransmissibilityStudy(model.name, system, index, chain.labels[index], rho_grid,
@@ -292,7 +294,7 @@ class DamageStudy:
 
 def damage_study(model: Model, beta: Grid = None, rho: Grid = None, *,
                  band: tuple[float, float] | None = None, difference: Difference = "complex",
-                 refine: bool = True) -> DamageStudy:
+                 refine: bool = True, executor: Executor | None = None) -> DamageStudy:
     """Safe vs damaged driven-point transmissibility per beta (default 0.1, 1, 10) and the error
     of Eq. (27) over `band` (default: the whole rho grid), frictionless and fully stuck too."""
     safe, damaged = model.safe, _damaged(model)
@@ -305,8 +307,9 @@ def damage_study(model: Model, beta: Grid = None, rho: Grid = None, *,
     frictionless = (linear.frf(safe, rho_grid)[:, dof], linear.frf(damaged, rho_grid)[:, dof])
     reference = error(*frictionless, rho_grid, band=band, difference=difference)
     cases = []
-    for s, d in zip(_curves(sweep(safe, rho_grid, betas), dof),
-                    _curves(sweep(damaged, rho_grid, betas), dof), strict=True):
+    for s, d in zip(_curves(sweep(safe, rho_grid, betas, executor=executor), dof),
+                    _curves(sweep(damaged, rho_grid, betas, executor=executor), dof),
+                    strict=True):
         used = s.converged & d.converged
         options = {"band": band, "difference": difference, "where": used}
         cases.append(DamageCase(

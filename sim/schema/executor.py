@@ -1,0 +1,202 @@
+"""Where parallel work runs: local processes (the default) or a Dask cluster (`--cluster`).
+
+    with open_executor(cluster=None, workers=4) as ex:      # or cluster="tcp://host:8786"
+        results = ex.map(fn, [(a1, b1), (a2, b2), ...])     # task order, not completion order
+
+`rig plan`, `rig simulate`'s sweeps and `rig analyze` submit their units of work (a run, a piece
+of a sweep, a run file's FRF) through one `Executor`. `LocalExecutor` is a process pool (one
+task list in this process for one worker), as before. `DaskExecutor` is a `dask.distributed`
+client of a running scheduler: before any task it waits `CONNECT_TIMEOUT_S` for the scheduler
+and a worker, and refuses workers whose installed `rig` is missing or of another version than
+this one's. The workers return the data; the caller writes every file (docs/cluster.md). Dask
+re-runs the task of a worker lost mid-task on another worker. Ctrl-C cancels the tasks not done.
+The address is `--cluster`, else the `RIG_CLUSTER` environment variable, else local.
+
+Here because `sim` (the sweeps), `analysis` and `rig` all use it and `sim.schema` is the bottom
+they share; it imports nothing of the project (the task functions come from the callers).
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import os
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, Protocol
+
+__all__ = ["CLUSTER_ENV", "CONNECT_TIMEOUT_S", "ClusterError", "DaskExecutor", "Executor",
+           "LocalExecutor", "Progress", "check_versions", "cluster_address", "open_executor"]
+
+CLUSTER_ENV = "RIG_CLUSTER"
+CONNECT_TIMEOUT_S = 5.0  # for the scheduler, then as long again for a first worker
+DIST = "rig"             # the distribution whose version workers must share
+
+Progress = Callable[[int, int], None]
+"""Called with (tasks done, tasks in all) after each task ends."""
+
+
+class ClusterError(ValueError):
+    """A cluster that cannot take the work: the message names the address or worker."""
+
+
+class Executor(Protocol):
+    """Runs `fn(*args)` for each task's args and returns the results in task order."""
+
+    workers: int
+
+    def map(self, fn: Callable[..., Any], tasks: Sequence[tuple],
+            progress: Progress | None = None) -> list[Any]: ...
+
+    def check_visible(self, paths: Sequence[Path]) -> None: ...
+
+
+class LocalExecutor:
+    """`workers` local processes (1: in this process)."""
+
+    def __init__(self, workers: int) -> None:
+        self.workers = max(1, int(workers))
+
+    def map(self, fn: Callable[..., Any], tasks: Sequence[tuple],
+            progress: Progress | None = None) -> list[Any]:
+        """Results of `fn(*t)` for each task `t`, in task order."""
+        if self.workers == 1 or len(tasks) <= 1:
+            results = []
+            for t in tasks:
+                results.append(fn(*t))
+                if progress is not None:
+                    progress(len(results), len(tasks))
+            return results
+        pool = ProcessPoolExecutor(min(self.workers, len(tasks)))
+        try:
+            futures = {pool.submit(fn, *t): i for i, t in enumerate(tasks)}
+            return _ordered(as_completed(futures), futures, progress)
+        finally:  # Ctrl-C or a failed task: the queued tasks are dropped
+            pool.shutdown(wait=True, cancel_futures=True)
+
+    def check_visible(self, paths: Sequence[Path]) -> None:
+        """Local workers see this host's files."""
+
+
+class DaskExecutor:
+    """Tasks on the workers of a Dask scheduler, through a `dask.distributed.Client`."""
+
+    def __init__(self, client: Any, address: str) -> None:
+        self.client = client
+        self.address = address
+        self.workers = max(1, len(client.scheduler_info().get("workers", {})))
+
+    def map(self, fn: Callable[..., Any], tasks: Sequence[tuple],
+            progress: Progress | None = None) -> list[Any]:
+        """Results of `fn(*t)` for each task `t`, in task order, whichever worker ends first."""
+        from distributed import as_completed as dask_completed
+
+        futures = {self.client.submit(fn, *t, pure=False): i for i, t in enumerate(tasks)}
+        try:
+            return _ordered(dask_completed(list(futures), loop=self.client.loop), futures,
+                            progress)
+        except BaseException:  # Ctrl-C or a failed task: the others are cancelled
+            self.client.cancel(list(futures))
+            raise
+
+    def check_visible(self, paths: Sequence[Path]) -> None:
+        """Every worker sees each of `paths` with this host's size, before any task runs."""
+        names = [str(Path(p).absolute()) for p in paths]
+        here = _sizes(names)
+        for worker, there in self.client.run(_sizes, names, on_error="return").items():
+            if isinstance(there, BaseException):
+                raise ClusterError(f"{self.address}: worker {worker} could not look at the "
+                                   f"files: {type(there).__name__}: {there}")
+            for name, size, seen in zip(names, here, there, strict=True):
+                if seen != size:
+                    raise ClusterError(
+                        f"{name}: not on storage worker {worker} of {self.address} sees "
+                        f"({'missing' if seen is None else f'{seen} bytes'} there, {size} "
+                        f"bytes here); put the data on a shared file system, or run without "
+                        f"--cluster")
+
+
+def _ordered(completed: Any, futures: dict[Any, int], progress: Progress | None) -> list[Any]:
+    results: list[Any] = [None] * len(futures)
+    for done, future in enumerate(completed, start=1):
+        results[futures[future]] = future.result()
+        if progress is not None:
+            progress(done, len(futures))
+    return results
+
+
+def _sizes(names: list[str]) -> list[int | None]:
+    """Each file's size (bytes), None where it is missing (run on each worker)."""
+    return [os.stat(n).st_size if os.path.isfile(n) else None for n in names]
+
+
+def cluster_address(option: str | None) -> tuple[str, str] | None:
+    """(address, where it came from) of `--cluster`, else of RIG_CLUSTER; None: run locally."""
+    if option:
+        return option, "--cluster"
+    env = os.environ.get(CLUSTER_ENV, "").strip()
+    return (env, CLUSTER_ENV) if env else None
+
+
+def check_versions(found: dict[str, Any], mine: str, address: str) -> None:
+    """Refuse workers whose rig version (`found`: worker -> version or the error of looking it up)
+    is not `mine`, naming each such worker and what it has."""
+    bad = {w: ("no rig installed" if isinstance(v, BaseException) else f"rig {v}")
+           for w, v in sorted(found.items()) if v != mine}
+    if bad:
+        raise ClusterError(f"{address}: workers refused, this host has rig {mine}: "
+                           + "; ".join(f"{w}: {v}" for w, v in bad.items())
+                           + f" (install rig {mine} on every worker)")
+
+
+def _version() -> str:
+    try:
+        return importlib.metadata.version(DIST)
+    except importlib.metadata.PackageNotFoundError:
+        raise ClusterError("--cluster: rig is not installed on this host (pip install -e "
+                           "'.[cluster]'): its version cannot be compared with the workers'"
+                           ) from None
+
+
+def connect(address: str, origin: str = "--cluster") -> DaskExecutor:
+    """A client of the scheduler at `address` with at least one worker of this rig version."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ClusterError(f"{origin} {address}: needs dask.distributed, not installed here: "
+                           "pip install 'rig[cluster]'") from None
+    mine = _version()
+    try:
+        client = Client(address, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ClusterError(f"{origin} {address}: no Dask scheduler answered within "
+                           f"{CONNECT_TIMEOUT_S:g} s ({type(exc).__name__}: {exc})") from None
+    try:
+        try:
+            client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
+        except TimeoutError:
+            raise ClusterError(f"{origin} {address}: the scheduler has no worker (waited "
+                               f"{CONNECT_TIMEOUT_S:g} s); start `dask worker {address}`"
+                               ) from None
+        check_versions(client.run(importlib.metadata.version, DIST, on_error="return"),
+                       mine, address)
+        return DaskExecutor(client, address)
+    except BaseException:
+        client.close()
+        raise
+
+
+@contextmanager
+def open_executor(cluster: str | None = None, workers: int | None = None) -> Iterator[Executor]:
+    """The cluster of `cluster_address(cluster)`, else `workers` local processes (default one
+    per core); a cluster's client is closed at the end."""
+    where = cluster_address(cluster)
+    if where is None:
+        yield LocalExecutor(workers or os.cpu_count() or 1)
+        return
+    executor = connect(*where)
+    try:
+        yield executor
+    finally:
+        executor.client.close()
