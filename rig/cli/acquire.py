@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Annotated, TextIO
 
 import typer
 
-from rig.cli.common import MultiValueCommand, input_errors, new_file
+from rig.cli.common import ClusterOption, MultiValueCommand, fail, input_errors, new_file
 
 if TYPE_CHECKING:
     from rig.campaign import CampaignEvent, RunSummary
@@ -135,6 +135,16 @@ def _duration(seconds: float) -> str:
     return f"{s // 3600} h {s % 3600 // 60:02d} min"
 
 
+def _refuse_cluster(campaign_file: Path, backend: str, address: str) -> None:
+    """`--cluster` is refused before anything starts: a real rig's runs belong to its PC, and a
+    simulated campaign's runs stay on this host's processes (RIG_CLUSTER is not read here)."""
+    why = ("rig.backend: ethercat is a real rig: its runs go on the rig's PC, never on a cluster"
+           if backend == "ethercat" else
+           "a simulated campaign's runs go on this host's processes (--workers); a prediction "
+           "goes on a cluster with `rig plan --cluster`")
+    fail([f"error: --cluster {address}: refused for {campaign_file}: {why}"])
+
+
 def _confirm(yes: bool) -> Callable[[str], bool]:
     """Show a scenario's set-up instruction and wait for the operator (unless --yes)."""
     def confirm(instruction: str) -> bool:
@@ -178,6 +188,7 @@ def acquire(
         bind: Annotated[str, typer.Option(
             "--bind", help="IP address to serve on (--serve): loopback by default; one "
                       "other hosts can reach is warned of (no authentication).")] = "127.0.0.1",
+        cluster: ClusterOption = None,
 ) -> None:
     """Run a campaign: scenarios x levels x repetitions of a constant-force chirp, into HDF5."""
     from rig.campaign import Selection, run_campaign, select_plan
@@ -189,6 +200,8 @@ def acquire(
 
     with input_errors():
         campaign = load_campaign(campaign_file)
+        if cluster:
+            _refuse_cluster(campaign_file, campaign.spec.rig.backend, cluster)
         selection = Selection(scenario or None, levels or None, repetitions)
         select_plan(campaign, selection)   # a bad filter: exit 2 before anything is made
         progress = Progress(len(campaign.spec.levels_n),

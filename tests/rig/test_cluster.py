@@ -1,0 +1,192 @@
+"""`--cluster`: `rig plan`, `rig simulate transmissibility` and `rig analyze` on a `dask scheduler`
+with two `dask worker` processes on loopback give the local results; a killed worker changes
+nothing; a scheduler that does not answer and `rig acquire` of a real rig are refused (exit 2)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from rig.cli.app import app
+from rig.cli.common import EXIT_INPUT
+from rig.config import load_campaign
+from rig.plan import predict
+from rig.testing.campaign import FakeScenario, record_campaign
+from sim.schema.executor import connect
+
+pytest.importorskip("distributed")
+pytestmark = pytest.mark.slow
+
+ROOT = Path(__file__).resolve().parents[2]
+FIG2 = ROOT / "configs/paper/fig2.yaml"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextmanager
+def dask_cluster(cwd: Path, workers: int = 2) -> Iterator[tuple[str, list[subprocess.Popen]]]:
+    """A `dask scheduler` and `workers` one-thread `dask worker` processes (no nanny, so that a
+    killed worker stays dead) on loopback, in `cwd`: (address, worker processes), ended after."""
+    address = f"tcp://127.0.0.1:{free_port()}"
+    dask = [sys.executable, "-m", "dask"]
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "cwd": cwd}
+    procs = [subprocess.Popen([*dask, "scheduler", "--host", "127.0.0.1", "--port",
+                               address.rsplit(":", 1)[1], "--no-dashboard"], **quiet)]
+    try:
+        procs += [subprocess.Popen([*dask, "worker", address, "--nthreads", "1", "--no-nanny",
+                                    "--no-dashboard", "--name", f"w{i}"], **quiet)
+                  for i in range(workers)]
+        from distributed import Client
+
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(workers, timeout=120)
+        yield address, procs[1:]
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    with dask_cluster(tmp_path_factory.mktemp("workers")) as (address, _):
+        yield address
+
+
+@pytest.fixture(autouse=True)
+def _no_env_cluster(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("RIG_CLUSTER", raising=False)
+
+
+def short(path: Path) -> Path:
+    """The campaign with 5 s Welch segments (its 12 s chirps are too short for the default 20 s)."""
+    path.write_text(path.read_text() + "analysis: {band_hz: [1, 7], resolution_hz: 0.2}\n")
+    return path
+
+
+def _prefixes(dask_scheduler) -> list[str]:
+    return list(dask_scheduler.task_prefixes)
+
+
+_prefixes.__module__ = "__main__"  # sent by value: the scheduler cannot import the tests
+
+
+def ran_on(address: str) -> set[str]:
+    """The names of the functions the scheduler at `address` has run tasks of."""
+    from distributed import Client
+
+    with Client(address, timeout=30) as client:
+        return set(client.run_on_scheduler(_prefixes))
+
+
+def run(*args: object):
+    return CliRunner().invoke(app, [str(a) for a in args], env={"COLUMNS": "200"})
+
+
+def ok(*args: object):
+    result = run(*args)
+    assert result.exit_code == 0, result.output
+    return result
+
+
+def test_rig_plan_on_the_cluster_writes_the_local_plan(cluster: str, sim_campaign,
+                                                       tmp_path: Path) -> None:
+    campaign = short(sim_campaign("plan-cluster", seed=4, scenarios=("safe", "bolt-removed"),
+                                  levels_n=(1, 13), duration_s=12))
+    here = ok("plan", campaign, "--seeds", "3", "--workers", "1", "--out", tmp_path / "local")
+    there = ok("plan", campaign, "--seeds", "3", "--cluster", cluster, "--out",
+               tmp_path / "cluster")
+    local = json.loads((tmp_path / "local/plan.json").read_text())
+    remote = json.loads((tmp_path / "cluster/plan.json").read_text())
+    assert remote == local and len(local["detections"]) == 2
+    assert "run" in ran_on(cluster)  # dask names a task by its function, less the "_"
+    assert there.stdout == here.stdout
+
+
+def test_rig_simulate_on_the_cluster_gives_the_local_sweep(cluster: str, tmp_path: Path,
+                                                           monkeypatch: pytest.MonkeyPatch
+                                                           ) -> None:
+    args = ["simulate", "transmissibility", FIG2, "--beta", "0.25", "4", "--rho", "0.2:2.4:12",
+            "--uniform"]
+    ok(*args, "--json", tmp_path / "local.json")
+    monkeypatch.setenv("RIG_CLUSTER", cluster)  # the environment's address, as --cluster
+    there = ok(*args, "--json", tmp_path / "cluster.json")
+    assert (tmp_path / "cluster.json").read_text() == (tmp_path / "local.json").read_text()
+    assert "beta 4:" in there.stdout and "solve_piece" in ran_on(cluster)
+
+
+def test_rig_analyze_on_the_cluster_gives_the_local_result(cluster: str, tmp_path: Path) -> None:
+    root = tmp_path / "camp"
+    record_campaign(root, [FakeScenario("safe", damaged=False),
+                           FakeScenario("cracked", stiffness_n_per_m=3.6e3, damaged=True)],
+                    [4.0], 2, friction_force_n=1.0)
+    ok("analyze", root, "--workers", "1", "--out", tmp_path / "a1", "--json",
+       tmp_path / "local.json")
+    ok("analyze", root, "--cluster", cluster, "--out", tmp_path / "a2", "--json",
+       tmp_path / "cluster.json")
+    local = json.loads((tmp_path / "local.json").read_text())
+    remote = json.loads((tmp_path / "cluster.json").read_text())
+    assert remote == local and local["detections"][0]["detected"]
+    assert "read_record" in ran_on(cluster)
+
+
+def test_a_worker_killed_mid_task_leaves_the_result_unchanged(sim_campaign,
+                                                              tmp_path: Path) -> None:
+    campaign = load_campaign(short(sim_campaign("kill", seed=7, scenarios=("safe", "bolt-removed"),
+                                                levels_n=(13,), duration_s=12)))
+    local = predict(campaign, seeds=4, workers=1)
+    with dask_cluster(tmp_path) as (address, workers):
+        executor = connect(address)
+
+        def kill_one(done: int, total: int) -> None:
+            if done == 1:  # the other worker is busy with a task of its own
+                os.kill(workers[0].pid, signal.SIGKILL)
+
+        try:
+            remote = predict(campaign, seeds=4, executor=executor, progress=kill_one)
+        finally:
+            executor.client.close()
+        assert workers[0].wait(timeout=20) == -signal.SIGKILL
+    assert remote == local
+
+
+def test_a_scheduler_that_does_not_answer_exits_2_naming_it(sim_campaign) -> None:
+    address = f"tcp://127.0.0.1:{free_port()}"
+    result = run("plan", sim_campaign("nobody", seed=1, scenarios=("safe", "bolt-removed")),
+                 "--cluster", address)
+    assert result.exit_code == EXIT_INPUT
+    assert f"--cluster {address}: no Dask scheduler answered within 5 s" in result.stderr
+
+
+def test_rig_acquire_of_a_real_rig_refuses_a_cluster(sim_campaign, tmp_path: Path) -> None:
+    sim = sim_campaign("real", seed=1)
+    real = tmp_path / "real-rig.yaml"
+    real.write_text(sim.read_text().replace(
+        f"backend: sim, plant: {ROOT / 'configs/plant/pantograph.yaml'}",
+        f"backend: ethercat, bus: {ROOT / 'configs/rig/reference.yaml'}"))
+    for path, why in [(real, "rig.backend: ethercat is a real rig"),
+                      (sim, "a simulated campaign's runs go on this host's processes")]:
+        result = run("acquire", path, "--cluster", "tcp://127.0.0.1:1", "--yes", "--no-view",
+                     "--out", tmp_path / path.stem)
+        assert result.exit_code == EXIT_INPUT, result.output
+        assert f"--cluster tcp://127.0.0.1:1: refused for {path}: {why}" in result.stderr
+        assert not (tmp_path / path.stem).exists()
