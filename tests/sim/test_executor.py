@@ -6,6 +6,7 @@ from __future__ import annotations
 import importlib.metadata
 import math
 import socket
+import time
 from pathlib import Path
 
 import pytest
@@ -123,5 +124,27 @@ def test_the_local_cluster_sees_this_hosts_files(local_cluster, tmp_path: Path) 
     executor = connect(local_cluster.scheduler_address)
     try:
         executor.check_visible([run_file])
+    finally:
+        executor.client.close()
+
+
+def test_ctrl_c_cancels_the_tasks_on_the_cluster(local_cluster) -> None:
+    executor = connect(local_cluster.scheduler_address)
+    cancelled: list = []
+    cancel = executor.client.cancel
+
+    def spy(futures, **kw):
+        cancelled.extend(futures)
+        return cancel(futures, **kw)
+
+    def ctrl_c(done: int, total: int) -> None:
+        raise KeyboardInterrupt
+
+    executor.client.cancel = spy
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            executor.map(time.sleep, [(0.05,)] * 8, ctrl_c)
+        assert len(cancelled) == 8
+        assert {f.status for f in cancelled} == {"cancelled"}
     finally:
         executor.client.close()
