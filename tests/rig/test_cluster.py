@@ -4,6 +4,8 @@ nothing; a scheduler that does not answer and `rig acquire` of a real rig are re
 
 from __future__ import annotations
 
+import importlib.metadata
+import io
 import json
 import os
 import signal
@@ -18,7 +20,7 @@ import pytest
 from typer.testing import CliRunner
 
 from rig.cli.app import app
-from rig.cli.common import EXIT_INPUT
+from rig.cli.common import EXIT_INPUT, task_progress
 from rig.config import load_campaign
 from rig.plan import predict
 from rig.testing.campaign import FakeScenario, record_campaign
@@ -38,9 +40,11 @@ def free_port() -> int:
 
 
 @contextmanager
-def dask_cluster(cwd: Path, workers: int = 2) -> Iterator[tuple[str, list[subprocess.Popen]]]:
+def dask_cluster(cwd: Path, workers: int = 2, env: dict[str, str] | None = None
+                 ) -> Iterator[tuple[str, list[subprocess.Popen]]]:
     """A `dask scheduler` and `workers` one-thread `dask worker` processes (no nanny, so that a
-    killed worker stays dead) on loopback, in `cwd`: (address, worker processes), ended after."""
+    killed worker stays dead) on loopback, in `cwd`, the workers with `env` added to this
+    environment: (address, worker processes), all ended after."""
     address = f"tcp://127.0.0.1:{free_port()}"
     dask = [sys.executable, "-m", "dask"]
     quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "cwd": cwd}
@@ -48,7 +52,8 @@ def dask_cluster(cwd: Path, workers: int = 2) -> Iterator[tuple[str, list[subpro
                                address.rsplit(":", 1)[1], "--no-dashboard"], **quiet)]
     try:
         procs += [subprocess.Popen([*dask, "worker", address, "--nthreads", "1", "--no-nanny",
-                                    "--no-dashboard", "--name", f"w{i}"], **quiet)
+                                    "--no-dashboard", "--name", f"w{i}"], **quiet,
+                                   env={**os.environ, **(env or {})})
                   for i in range(workers)]
         from distributed import Client
 
@@ -167,6 +172,38 @@ def test_a_worker_killed_mid_task_leaves_the_result_unchanged(sim_campaign,
             executor.client.close()
         assert workers[0].wait(timeout=20) == -signal.SIGKILL
     assert remote == local
+
+
+def test_workers_of_another_rig_version_are_refused_before_any_task(sim_campaign,
+                                                                    tmp_path: Path) -> None:
+    # a worker whose first `rig` on its path is another release (its metadata found first)
+    other = tmp_path / "other-rig"
+    (other / "rig-9.9.9.dist-info").mkdir(parents=True)
+    (other / "rig-9.9.9.dist-info/METADATA").write_text(
+        "Metadata-Version: 2.1\nName: rig\nVersion: 9.9.9\n")
+    campaign = short(sim_campaign("versions", seed=1, scenarios=("safe", "bolt-removed"),
+                                  levels_n=(13,), duration_s=12))
+    with dask_cluster(tmp_path, workers=1, env={"PYTHONPATH": str(other)}) as (address, _):
+        result = run("plan", campaign, "--seeds", "2", "--cluster", address, "--out",
+                     tmp_path / "out")
+        assert "run" not in ran_on(address)
+    assert result.exit_code == EXIT_INPUT, result.output
+    mine = importlib.metadata.version("rig")
+    assert f"{address}: workers refused, this host has rig {mine}: " in result.stderr
+    assert ": rig 9.9.9 (install rig" in result.stderr
+    assert not (tmp_path / "out/plan.json").exists()
+
+
+def test_task_progress_on_a_terminal(monkeypatch: pytest.MonkeyPatch) -> None:
+    stream = io.StringIO()
+    stream.isatty = lambda: True  # type: ignore[method-assign]
+    monkeypatch.setattr(sys, "stderr", stream)
+    report = task_progress("rig plan")
+    report(1, 2)
+    report(2, 2)
+    assert stream.getvalue().startswith("\rrig plan: 1/2 tasks, ETA ")
+    assert "\rrig plan: 2/2 tasks, ETA 0 s" in stream.getvalue()
+    assert stream.getvalue().endswith("\n")
 
 
 def test_a_scheduler_that_does_not_answer_exits_2_naming_it(sim_campaign) -> None:
