@@ -73,7 +73,7 @@ def main() -> None:
         for n in (1, 2):
             start = time.perf_counter()
             with LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                              dashboard_address=None) as cluster:
+                              dashboard_address=":0") as cluster:
                 executor = connect(cluster.scheduler_address)
                 out[f"cluster{n}_startup_s"] = round(time.perf_counter() - start, 2)
                 try:

@@ -7,6 +7,8 @@ write
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -20,6 +22,7 @@ from rig.cli.common import (
     PlotOption,
     emit,
     input_errors,
+    task_progress,
 )
 
 __all__ = ["app", "parse_grid"]
@@ -64,12 +67,15 @@ def parse_grid(tokens: list[str] | None, option: str) -> Any:
         raise typer.BadParameter(f"expected numbers, got {exc}", param_hint=f"'{option}'") from None
 
 
-def _executor(cluster: str | None) -> Any:
-    """The sweeps' executor: the cluster of --cluster or RIG_CLUSTER, else two local processes
-    (the sweeps' split, `sim.sweep`); the workers return the points, this host writes the files."""
-    from sim.schema.executor import open_executor
+@contextmanager
+def _executor(cluster: str | None) -> Iterator[Any]:
+    """The sweeps' executor, with a progress line: the cluster of --cluster or RIG_CLUSTER, else
+    two local processes (the sweeps' split, `sim.sweep`); the workers return the points, this host
+    writes the files."""
+    from sim.schema.executor import Reporting, open_executor
 
-    return open_executor(cluster, workers=2)
+    with open_executor(cluster, workers=2) as executor:
+        yield Reporting(executor, task_progress("rig simulate"))
 
 
 def _load(config: Path) -> Any:

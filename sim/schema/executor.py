@@ -27,7 +27,8 @@ from pathlib import Path
 from typing import Any, Protocol
 
 __all__ = ["CLUSTER_ENV", "CONNECT_TIMEOUT_S", "ClusterError", "DaskExecutor", "Executor",
-           "LocalExecutor", "Progress", "check_versions", "cluster_address", "open_executor"]
+           "LocalExecutor", "Progress", "Reporting", "check_versions", "cluster_address",
+           "connect", "open_executor"]
 
 CLUSTER_ENV = "RIG_CLUSTER"
 CONNECT_TIMEOUT_S = 5.0  # for the scheduler, then as long again for a first worker
@@ -115,6 +116,25 @@ class DaskExecutor:
                         f"({'missing' if seen is None else f'{seen} bytes'} there, {size} "
                         f"bytes here); put the data on a shared file system, or run without "
                         f"--cluster")
+
+
+class Reporting:
+    """`inner`, reporting the progress of every `map` to `progress` (for callers, such as the
+    sweeps of a study, that do not take a progress callback of their own)."""
+
+    def __init__(self, inner: Executor, progress: Progress) -> None:
+        self.inner = inner
+        self.progress = progress
+        self.workers = inner.workers
+
+    def map(self, fn: Callable[..., Any], tasks: Sequence[tuple],
+            progress: Progress | None = None) -> list[Any]:
+        """`inner.map`, reporting to `progress` or else this one's."""
+        return self.inner.map(fn, tasks, progress or self.progress)
+
+    def check_visible(self, paths: Sequence[Path]) -> None:
+        """`inner.check_visible`."""
+        self.inner.check_visible(paths)
 
 
 def _ordered(completed: Any, futures: dict[Any, int], progress: Progress | None) -> list[Any]:

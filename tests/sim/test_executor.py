@@ -16,6 +16,7 @@ from sim.schema.executor import (
     ClusterError,
     DaskExecutor,
     LocalExecutor,
+    Reporting,
     check_versions,
     cluster_address,
     connect,
@@ -30,7 +31,7 @@ MINE = importlib.metadata.version("rig")
 def local_cluster():
     """An in-process scheduler with two thread workers."""
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address=":0") as cluster:
         yield cluster
 
 
@@ -148,3 +149,12 @@ def test_ctrl_c_cancels_the_tasks_on_the_cluster(local_cluster) -> None:
         assert {f.status for f in cancelled} == {"cancelled"}
     finally:
         executor.client.close()
+
+
+def test_reporting_gives_every_map_its_progress() -> None:
+    seen: list[tuple[int, int]] = []
+    executor = Reporting(LocalExecutor(1), lambda d, t: seen.append((d, t)))
+    assert executor.workers == 1
+    assert executor.map(abs, [(-1,), (-2,)]) == [1, 2]
+    assert executor.map(abs, [(-3,)]) == [3]
+    assert seen == [(1, 2), (2, 2), (1, 1)]
