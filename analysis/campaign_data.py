@@ -39,7 +39,7 @@ from analysis.defaults import (
     DEFAULT_RESOLUTION_HZ,
     DEFAULT_WINDOW,
 )
-from analysis.frf import Estimator, FrfError, FrfEstimate, frf_with_coherence
+from analysis.frf import Estimator, FrfError, FrfEstimate, frf_with_coherence, whole_record_frf
 from analysis.run_config import RunConfig, run_config
 from sim.schema.executor import Executor, LocalExecutor, Progress
 from sim.schema.runfile import run_files
@@ -130,6 +130,8 @@ class RunRecord:
     software: Mapping[str, str] = field(default_factory=dict)
     config_yaml: str = ""
     estimate: FrfEstimate | None = None
+    record_estimate: FrfEstimate | None = None
+    """The whole-record FRF (`analysis.frf.whole_record_frf`) on the same band, for modal fits."""
     note: str | None = None
 
     @property
@@ -144,7 +146,7 @@ class RunRecord:
 
     def leave_out(self, reason: str) -> RunRecord:
         """The same record marked as left out for `reason` (its FRF dropped)."""
-        return replace(self, reason=reason, estimate=None)
+        return replace(self, reason=reason, estimate=None, record_estimate=None)
 
 
 @dataclass(frozen=True)
@@ -301,6 +303,8 @@ def _with_frf(record: RunRecord, run: Any, config: RunConfig,
         estimate = frf_with_coherence(force, displacement, record.fs_hz, window=settings.window,
                                       estimator=settings.estimator, band_hz=frf_band,
                                       resolution_hz=resolution)
+        whole = whole_record_frf(force, displacement, record.fs_hz,
+                                 estimator=settings.estimator, band_hz=frf_band)
     except FrfError as exc:
         return record.leave_out(f"no FRF: {exc}")
     lo, hi = record.band_hz
@@ -309,7 +313,7 @@ def _with_frf(record: RunRecord, run: Any, config: RunConfig,
         return record.leave_out(f"band_hz: expected bins within {record.band_hz} Hz, the FRF "
                                 f"covers {estimate.f_hz[0]:g}-{estimate.f_hz[-1]:g} Hz")
     coherence = float(np.mean(estimate.coherence[in_band]))
-    record = replace(record, mean_coherence=coherence, estimate=estimate)
+    record = replace(record, mean_coherence=coherence, estimate=estimate, record_estimate=whole)
     if coherence < settings.min_coherence:
         return record.leave_out(f"low coherence: mean {coherence:.3f} over {lo:g}-{hi:g} Hz "
                                 f"< min_coherence = {settings.min_coherence:g}")

@@ -33,6 +33,7 @@ __all__ = [
     "coherence",
     "frf",
     "frf_with_coherence",
+    "whole_record_frf",
 ]
 
 
@@ -105,6 +106,20 @@ def frf_with_coherence(x: ArrayLike, y: ArrayLike, fs: float, *, window: str = D
     return FrfEstimate(f_hz=f_hz, h=h, coherence=gamma2, estimator=estimator, nperseg=nperseg,
                        noverlap=noverlap, window=window,
                        n_segments=1 + (len(x_arr) - nperseg) // (nperseg - noverlap), fs_hz=fs)
+
+
+def whole_record_frf(x: ArrayLike, y: ArrayLike, fs: float, *,
+                     estimator: Estimator = DEFAULT_ESTIMATOR,
+                     band_hz: tuple[float, float] | None = None) -> FrfEstimate:
+    """The FRF y/x of one run from one boxcar segment of its whole record: the ratio of the two
+    Fourier transforms (m/N), at the record's resolution fs / len(x) (Hz).
+
+    Unbiased on a chirp whose response has died out within the record, where Welch's segments cut
+    a light mode's ring-down and widen its peak (docs/frf-and-damage.md, "Modal quantities"); no
+    averaging, so its coherence is 1 by construction (average over repetitions instead).
+    """
+    return frf_with_coherence(x, y, fs, window="boxcar", nperseg=len(np.asarray(x)), noverlap=0,
+                              estimator=estimator, band_hz=band_hz)
 
 
 def _welch_spectra(x: NDArray[np.float64], y: NDArray[np.float64], fs: float, window: str,

@@ -41,11 +41,14 @@ for a light SDOF) but not past the lowest bin between it and the next resonance,
 `MIN_SIDE_BINS` bins on each side; given a coherence, a resonance whose fit band's median
 coherence is below `min_coherence` is not fitted (at low force the noise makes peaks of its own;
 the median, because Welch on a chirp dips the coherence at a sharp resonance without any noise).
-At a scenario and level (`level_modes`), the resonances are found on the mean FRF over the
-repetitions, which is fitted for `frequency_hz` and `damping_ratio`; each repetition's FRF is
-fitted in the same band, and the spread is the sample standard deviation (ddof = 1) of those
-per-run values (NaN with fewer than 2 runs fitted). See docs/frf-and-damage.md,
-"Modal quantities", for what the Welch estimate on a chirp does to the damping.
+At a scenario and level (`level_modes`), the resonances and their fit bands are found on the
+level's mean Welch FRF (its coherence says which peaks are noise); the fits are made on the
+whole-record FRFs (`analysis.frf.whole_record_frf`) when given, else on the Welch ones: the mean
+over the repetitions (complex) is fitted for `frequency_hz` and `damping_ratio`, each repetition
+in the same band, and the spread is the sample standard deviation (ddof = 1) of those per-run
+values (NaN with fewer than 2 runs fitted). The whole record, because Welch's segments on a chirp
+cut a light mode's ring-down and widen its peak: the damping of a light, low mode comes out high
+(docs/frf-and-damage.md, "Modal quantities").
 """
 
 from __future__ import annotations
@@ -61,11 +64,14 @@ from scipy import signal
 from analysis.damage import LevelFrf
 from analysis.frf import FrfEstimate
 
-__all__ = ["METHOD", "MIN_COHERENCE", "PROMINENCE_DB", "LevelMode", "ModeFit", "ModeFitError",
-           "Resonance", "find_resonances", "fit_mode", "fit_modes", "level_modes"]
+__all__ = ["METHOD", "MIN_COHERENCE", "PROMINENCE_DB", "WELCH", "WHOLE_RECORD", "LevelMode",
+           "ModeFit", "ModeFitError", "Resonance", "find_resonances", "fit_mode", "fit_modes",
+           "level_modes"]
 
 METHOD = "rfp-sdof"
 """The name of the fit in the results: a single-mode rational fraction with residuals."""
+WHOLE_RECORD, WELCH = "whole-record", "welch"
+"""The FRF a `LevelMode` was fitted on (its `frf`)."""
 PROMINENCE_DB = 3.0
 """Default prominence of a resonance's peak of |H|, dB."""
 MIN_SIDE_BINS = 3
@@ -115,7 +121,7 @@ class LevelMode:
     (Hz) and damping_sigma (1): the sample std over the repetitions' fits (NaN below 2);
     repetitions: runs whose fit succeeded; fit_band_hz (Hz); peak_hz: the mean |H|'s peak in it
     (Hz); misfit: the mean's relative RMS misfit (1): large where friction makes the FRF no
-    linear mode.
+    linear mode; frf: the FRF fitted, WHOLE_RECORD or WELCH.
     """
 
     scenario: str
@@ -130,6 +136,7 @@ class LevelMode:
     fit_band_hz: tuple[float, float]
     peak_hz: float
     misfit: float
+    frf: str = WHOLE_RECORD
 
 
 def find_resonances(f_hz: ArrayLike, h: ArrayLike, band_hz: tuple[float, float], *,
@@ -190,16 +197,25 @@ def fit_modes(f_hz: ArrayLike, h: ArrayLike, band_hz: tuple[float, float], *,
 
 def level_modes(level: LevelFrf, estimates: Sequence[FrfEstimate], *, scenario: str,
                 level_n: float, beta: float | None, band_hz: tuple[float, float],
-                prominence_db: float = PROMINENCE_DB,
+                records: Sequence[FrfEstimate] = (), prominence_db: float = PROMINENCE_DB,
                 min_coherence: float = MIN_COHERENCE) -> list[LevelMode]:
-    """The modes of one scenario at one level (N): fits of `level.mean` in the analysis band
-    `band_hz` (Hz) where `level.coherence` >= min_coherence, spread over the repetitions'
-    `estimates` (on the level's grid)."""
-    rows = []
-    for mean in fit_modes(level.f_hz, level.mean, band_hz, prominence_db=prominence_db,
-                          coherence=level.coherence, min_coherence=min_coherence):
+    """The modes of one scenario at one level (N) in the analysis band `band_hz` (Hz): the
+    resonances of `level.mean` where `level.coherence` >= min_coherence, fitted on the mean of the
+    repetitions' whole-record FRFs `records` (all on one grid) and spread over each of them; on
+    `level.mean` and the Welch `estimates` when `records` is empty or its grids differ."""
+    fitted, kind = _fitted(estimates, records)
+    rows: list[LevelMode] = []
+    if not fitted:
+        return rows
+    for resonance in find_resonances(level.f_hz, level.mean, band_hz, prominence_db=prominence_db,
+                                     coherence=level.coherence, min_coherence=min_coherence):
+        try:
+            mean = fit_mode(fitted[0].f_hz, np.mean([e.h for e in fitted], axis=0),
+                            resonance.fit_band_hz)
+        except ModeFitError:
+            continue  # a peak of noise, or a resonance the model cannot hold
         runs = []
-        for estimate in estimates:
+        for estimate in fitted:
             try:
                 runs.append(fit_mode(estimate.f_hz, estimate.h, mean.fit_band_hz))
             except ModeFitError:
@@ -211,8 +227,17 @@ def level_modes(level: LevelFrf, estimates: Sequence[FrfEstimate], *, scenario: 
             frequency_hz=mean.frequency_hz, damping_ratio=mean.damping_ratio,
             frequency_sigma_hz=_std(frequency), damping_sigma=_std(damping), method=mean.method,
             repetitions=len(runs), fit_band_hz=mean.fit_band_hz, peak_hz=mean.peak_hz,
-            misfit=mean.misfit))
+            misfit=mean.misfit, frf=kind))
     return rows
+
+
+def _fitted(estimates: Sequence[FrfEstimate],
+            records: Sequence[FrfEstimate]) -> tuple[Sequence[FrfEstimate], str]:
+    """The FRFs to fit and their kind: `records` if they share one grid, else the Welch ones."""
+    if records and all(r.f_hz.shape == records[0].f_hz.shape
+                       and np.allclose(r.f_hz, records[0].f_hz) for r in records):
+        return records, WHOLE_RECORD
+    return estimates, WELCH
 
 
 def _fit(f: NDArray[np.float64], h: NDArray[np.complex128],

@@ -231,9 +231,12 @@ def _modes(levels: Mapping[str, Mapping[float, LevelFrf]],
     for scenario, by_level in levels.items():
         for level_n, level in by_level.items():
             force = friction[scenario][level_n]
-            estimates = [r.estimate for r in used[scenario][level_n]
-                         if r.estimate is not None and r.run_id in level.run_ids]
-            rows += level_modes(level, estimates, scenario=scenario, level_n=level_n,
+            runs = [r for r in used[scenario][level_n]
+                    if r.estimate is not None and r.run_id in level.run_ids]
+            rows += level_modes(level, [r.estimate for r in runs],  # type: ignore[misc]
+                                records=[r.record_estimate for r in runs
+                                         if r.record_estimate is not None],
+                                scenario=scenario, level_n=level_n,
                                 beta=None if force is None else force / level_n, band_hz=band)
     return rows
 

@@ -15,7 +15,7 @@ from scipy.linalg import expm
 
 from analysis.campaign_data import RunSettings, scan_campaign
 from analysis.damage import combine_repetitions
-from analysis.frf import FrfEstimate, frf_with_coherence
+from analysis.frf import FrfEstimate, frf_with_coherence, whole_record_frf
 from analysis.modes import ModeFitError, find_resonances, fit_mode, fit_modes, level_modes
 from analysis.report import render_html, summary
 from analysis.study import analyze
@@ -92,23 +92,32 @@ def test_the_closed_form_two_dof_receptance_on_the_rigs_grid_to_1_percent() -> N
         assert [f.damping_ratio for f in fits] == pytest.approx(zetas, rel=1e-2)
 
 
-def test_the_two_dof_under_the_chirp_exact_ratio_and_welch() -> None:
-    """One boxcar segment of the whole run (the exact ratio of the Fourier transforms): both
-    quantities to 1 %. The rig's Welch (20 s Hann, half overlap): frequency to 1 %; the damping of
-    the 6.4 Hz mode to 2 %, of the 2.0 Hz mode biased up (measured +36 %: its ring-down, 1 /
-    (zeta w) = 1.6 s, is cut by the segments; docs/frf-and-damage.md, "Modal quantities")."""
-    mass, stiffness, damping, f_n, zetas = two_dof(0.05)
+@pytest.mark.parametrize("zeta", [0.05, 0.02])
+def test_the_two_dof_under_the_chirp_whole_record_and_welch(zeta: float) -> None:
+    """The whole record (one boxcar segment: the exact ratio of the Fourier transforms): both
+    quantities to 1 % (measured: 0.05 % and 0.7 %). The rig's Welch (20 s Hann, half overlap):
+    frequency to 1 %; the damping of the 2.0 Hz mode biased up (measured +36 % at 5 %, +117 % at
+    2 %: its ring-down, 1 / (zeta w) = 1.6 s and 4 s, is cut by the segments; see
+    docs/frf-and-damage.md, "Modal quantities"). `level_modes` finds the peaks on Welch and
+    fits the whole record."""
+    mass, stiffness, damping, f_n, zetas = two_dof(zeta)
     force, y = chirp_response(mass, stiffness, damping)
-    exact = frf_with_coherence(force, y, FS_HZ, window="boxcar", nperseg=len(force),
-                               band_hz=(0.05, 10.0))
-    fits = fit_modes(exact.f_hz, exact.h, (1.0, 7.0))
-    assert [f.frequency_hz for f in fits] == pytest.approx(f_n, rel=1e-2)
-    assert [f.damping_ratio for f in fits] == pytest.approx(zetas, rel=1e-2)
+    whole = whole_record_frf(force, y, FS_HZ, band_hz=(0.05, 10.0))
+    assert whole.f_hz[1] - whole.f_hz[0] == pytest.approx(1 / CHIRP_S)
     welch = frf_with_coherence(force, y, FS_HZ, band_hz=(0.05, 10.0))
     fits = fit_modes(welch.f_hz, welch.h, (1.0, 7.0), coherence=welch.coherence)
     assert [f.frequency_hz for f in fits] == pytest.approx(f_n, rel=1e-2)
-    assert fits[1].damping_ratio == pytest.approx(zetas[1], rel=2e-2)
-    assert 1.2 < fits[0].damping_ratio / zetas[0] < 1.6
+    assert fits[0].damping_ratio / zetas[0] > 1.3
+    level = combine_repetitions({"a": welch, "b": welch})
+    rows = level_modes(level, [welch, welch], records=[whole, whole], scenario="safe",
+                       level_n=1.0, beta=None, band_hz=(1.0, 7.0))
+    assert [r.frf for r in rows] == ["whole-record"] * 2
+    assert [r.frequency_hz for r in rows] == pytest.approx(f_n, rel=1e-3)
+    assert [r.damping_ratio for r in rows] == pytest.approx(zetas, rel=1e-2)
+    welch_rows = level_modes(level, [welch, welch], scenario="safe", level_n=1.0, beta=None,
+                             band_hz=(1.0, 7.0))
+    assert [r.frf for r in welch_rows] == ["welch"] * 2
+    assert welch_rows[0].damping_ratio == pytest.approx(fits[0].damping_ratio)
 
 
 def test_the_spread_is_the_std_of_the_repetitions_fits() -> None:
@@ -165,14 +174,17 @@ def linear_rig(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object]:
 
 @pytest.mark.slow
 def test_the_simulated_rig_on_a_linear_plant_gives_its_modes(linear_rig) -> None:
-    """Frequencies to 1 %. Damping: the 6.8 % mode to 2 %; the 2.7 % one, whose peak the 20 s
-    Welch segments flatten on the 60 s chirp, comes out high (measured 0.0457 against 0.0271)."""
+    """Fitted on the whole records. Frequencies to 1 %. Damping: the light 2.7 % mode to 1 %
+    (measured -0.04 %; Welch's segments gave +69 %); the 6.8 % mode, 11 % of the driven point's
+    response, to 5 % (measured -3.6 %, misfit 0.037: the fit of either FRF moves by -7 % to +1 %
+    with its band under the ambient noise)."""
     tmp, result = linear_rig
     expected = plant_modes(load_plant(tmp / "plant.yaml"), "safe")
     rows = result.modes
+    assert [r.frf for r in rows] == ["whole-record"] * 2
     assert [r.frequency_hz for r in rows] == pytest.approx(expected.freq_hz, rel=1e-2)
-    assert rows[1].damping_ratio == pytest.approx(expected.damping_ratio[1], rel=2e-2)
-    assert 1.0 < rows[0].damping_ratio / expected.damping_ratio[0] < 2.0
+    assert rows[0].damping_ratio == pytest.approx(expected.damping_ratio[0], rel=1e-2)
+    assert rows[1].damping_ratio == pytest.approx(expected.damping_ratio[1], rel=5e-2)
     assert all(r.repetitions == 2 and r.frequency_sigma_hz < 0.01 for r in rows)
 
 
