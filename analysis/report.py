@@ -49,6 +49,7 @@ from plotly.offline import get_plotlyjs
 from analysis import report_figures as figures
 from analysis.damage import Detection, LevelFrf
 from analysis.planned import PlanComparison, decision_text, number_text
+from analysis.report_cursors import CURSORS_JS
 from analysis.study import StudyResult
 from sim.schema.configfile import ConfigError, parse_data
 
@@ -154,7 +155,9 @@ PLOT_CONFIG = {"scrollZoom": True, "displaylogo": False, "responsive": True,
                "toImageButtonOptions": {"format": "png", "scale": 2}}
 """plotly.js options of every figure: wheel zoom, no logo, PNG export at twice the size."""
 HELP = ("Figures: drag a box to zoom (on an axis: that axis only), wheel to zoom, double-click to "
-        "reset; the cursor reads every curve at its frequency; click a legend entry to hide it.")
+        "reset; the cursor reads every curve at its frequency; click a point to place cursor A, "
+        "again for B (their readings and B - A above the figure; double-click clears them); "
+        "click a legend entry to hide it.")
 
 
 def write_html(result: StudyResult, path: str | Path, plan: PlanComparison | None = None,
@@ -169,7 +172,8 @@ def render_html(result: StudyResult, plan: PlanComparison | None = None,
     (frequency and damping per level and beta), left out when empty."""
     name = _e(_shown_root(result.root))
     parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>rig analyze: {name}"
-             f"</title><style>{STYLE}</style><script>{get_plotlyjs()}</script></head><body>",
+             f"</title><style>{STYLE}</style><script>{get_plotlyjs()}</script>"
+             f"<script>{CURSORS_JS}</script></head><body>",
              f"<h1>Damage detection: {name}</h1>", _status(result),
              f"<p class='help'>{HELP}</p>", "<h2>Decisions</h2>", _decisions(result)]
     if result.detections or result.false_alarm_tests:
@@ -345,7 +349,8 @@ def _figure(fig: Figure, anchor: str) -> str:
     `anchor` becomes its id (report.html#frf-safe), other characters than [A-Za-z0-9_-] as -."""
     anchor = re.sub(r"[^A-Za-z0-9_-]", "-", anchor)
     return (f"<div class='figure' id='{anchor}'>" + fig.to_html(
-        full_html=False, include_plotlyjs=False, config=PLOT_CONFIG) + "</div>")
+        full_html=False, include_plotlyjs=False, config=PLOT_CONFIG,
+        post_script="rigCursors(document.getElementById('{plot_id}'));") + "</div>")
 
 
 def _e(value: object) -> str:

@@ -75,7 +75,8 @@ def test_html_is_self_contained_and_has_every_section(page: str) -> None:
     library, rest = page.split("</script>", 1)
     assert re.search(r"plotly\.js v\d", library) and "Plotly.newPlot" in rest
     assert not re.findall(r"(?:src|href)\s*=", rest)  # nothing fetched (the screenshots run
-    assert "<img" not in page and rest.count("<script") == 6  # offline) and a div per figure
+    assert "<img" not in page and rest.count("<script") == 1 + 6  # offline), the cursors
+    assert rest.count("rigCursors(document.getElementById(") == 6  # and a div per figure
     ids = re.findall(r"<div class='figure' id='([^']*)'>", page)
     assert ids == ["error", "frf-bolt", "frf-safe", "trend-1", "coherence", "control"]
     for text in ("Complete result", "DETECTED", "not detected", "False-alarm tests",
@@ -309,3 +310,39 @@ def test_the_error_figure_labels_the_threshold_and_ticks_the_betas(result: Study
     assert list(fig.layout.xaxis2.ticktext) == ["0.4", "4"]
     lines = [s for s in fig.layout.shapes if s.type == "line"]
     assert [s.y0 for s in lines] == [result.threshold] * 2
+
+
+def _dom_after(page: str, script: str, tmp_path: Path) -> str:
+    """Headless Chromium's DOM of `page` (offline) after `script` ran on load."""
+    html_file = tmp_path / "cursors.html"
+    html_file.write_text(page.replace("</body>", f"<script>{script}</script></body>", 1),
+                         encoding="utf-8")
+    done = subprocess.run([_browser(), "--headless", "--no-sandbox", "--disable-gpu",
+                           "--host-resolver-rules=MAP * ~NOTFOUND", "--virtual-time-budget=20000",
+                           "--dump-dom", html_file.as_uri()],
+                          check=True, capture_output=True, text=True, timeout=300)
+    return done.stdout
+
+
+@pytest.mark.slow
+def test_placed_cursors_read_two_points_and_their_difference(page: str, tmp_path: Path) -> None:
+    """Two cursors placed on a scenario's FRF (as two clicks would) draw two dashed lines over the
+    figure's own shading and read x, y and B - A in the axes' units; a third moves A; a
+    double-click clears them and leaves the shading."""
+    place = ("var gd = document.querySelector('#frf-safe .plotly-graph-div');"
+             "var L = gd._fullLayout, own = (L.shapes || []).length;"
+             "gd.rigPlace(2.5, -80, L.xaxis, L.yaxis, 'mean');"
+             "gd.rigPlace(3.25, -86.5, L.xaxis, L.yaxis, 'mean');"
+             "document.title = 'shapes ' + own + ' ' + gd._fullLayout.shapes.length;")
+    dom = _dom_after(page, place, tmp_path)
+    assert "A: 2.5000 Hz, -80.000 dB re 1 m/N (mean)" in dom
+    assert "B: 3.2500 Hz, -86.500 dB re 1 m/N (mean)" in dom
+    assert "B - A: 0.7500 Hz, -6.500 dB re 1 m/N" in dom
+    own, now = map(int, dom.split("<title>shapes ", 1)[1].split("<", 1)[0].split())
+    assert own > 0 and now == own + 2  # the coherence shading kept, two cursor lines added
+    moved = _dom_after(page, place + "gd.rigPlace(4.0, -90, L.xaxis, L.yaxis, '');",
+                                   tmp_path)
+    assert "A: 4.0000 Hz, -90.000 dB re 1 m/N" in moved and "B: 3.2500 Hz" in moved
+    cleared = _dom_after(page, place + "gd.emit('plotly_doubleclick');"
+                         "document.title = 'after ' + gd._fullLayout.shapes.length;", tmp_path)
+    assert "B - A: 0.7500" not in cleared and f"<title>after {own}<" in cleared
