@@ -50,6 +50,7 @@ from rig.run_progress import QUEUE_SIZE, ProgressSink, Relay, RunProgress, post_
 from rig.stimulus.control import DriveProfile
 from rig.stimulus.excitation import Excitation
 from rig.stimulus.learning import LEARN_COLUMNS, learn_from_blocks
+from sim.schema.executor import Executor
 from sim.schema.lifetime import end_with_parent
 from sim.schema.runfile import RunMetadata, Truth
 
@@ -329,7 +330,8 @@ SIGNALLED = frozenset({Cause.INTERRUPTED, Cause.TERMINATED})
 def run_campaign(campaign: Campaign, *, out: Path | None, selection: Selection, resume: bool,
                  realtime: bool | None, confirm: Callable[[str], bool], report: Report,
                  workers: int | None = None, sinks: SinkFactory | None = None,
-                 stop: StopSignals | None = None) -> list[RunSummary]:
+                 stop: StopSignals | None = None,
+                 executor: Executor | None = None) -> list[RunSummary]:
     """Run the selected part of `campaign` into its folder; returns one summary per finished run.
 
     `confirm(instruction)` asks the operator to set a scenario up (real hardware only; False stops);
@@ -341,11 +343,17 @@ def run_campaign(campaign: Campaign, *, out: Path | None, selection: Selection, 
     Called from the main thread, it catches the stop signals into `stop` (new if None): every
     running run stops in order and no other starts (the summaries then fall short of the plan;
     `stop.signum` says which signal came). The folder is locked for the campaign
-    (`CampaignFolder.lock`: FolderError if another writer holds it).
+    (`CampaignFolder.lock`: FolderError if another writer holds it). `executor` (a Dask
+    cluster's, simulated rig in virtual time only): the runs go to its workers
+    (`rig.campaign_cluster`), without `sinks`.
     """
     from rig.backends.emulated import emulated_link
 
     pace = paced(campaign, realtime)  # before anything starts
+    if executor is not None and (campaign.spec.rig.backend != "sim" or pace):
+        raise PacingError("a cluster takes simulated runs in virtual time only, got "
+                          f"rig.backend {campaign.spec.rig.backend}"
+                          f"{' in real time' if pace else ''}")
     chosen = set(select_plan(campaign, selection))   # before anything is made
     if pace:
         loop_cpu()  # RIG_LOOP_CPU checked here, not at the first run
@@ -363,7 +371,11 @@ def run_campaign(campaign: Campaign, *, out: Path | None, selection: Selection, 
         report(Planned(todo))
         session = _Session(campaign, folder, pace, sinks)
         n = workers or os.cpu_count() or 1
-        if campaign.spec.rig.backend == "sim" and not pace and n > 1 and len(todo) > 1:
+        if executor is not None:
+            from rig.campaign_cluster import run_on_cluster
+
+            summaries = run_on_cluster(campaign, folder, todo, report, stop, executor)
+        elif campaign.spec.rig.backend == "sim" and not pace and n > 1 and len(todo) > 1:
             summaries = _run_parallel(session, todo, report, n, stop, lock)
         else:
             updates: queue.Queue[RunProgress] = queue.Queue(QUEUE_SIZE)

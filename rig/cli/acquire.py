@@ -8,12 +8,13 @@ in progress ramped down and say so in their files, the summary is printed, `--re
 
 from __future__ import annotations
 
+import contextlib
 import math
 import shutil
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, TextIO
 
@@ -23,9 +24,11 @@ from rig.cli.common import ClusterOption, MultiValueCommand, fail, input_errors,
 
 if TYPE_CHECKING:
     from rig.campaign import CampaignEvent, RunSummary
+    from rig.config import Campaign
     from rig.loop.signals import StopSignals
     from rig.manifest import PlannedRun
     from rig.run_progress import RunProgress
+    from sim.schema.executor import Executor
 
 __all__ = ["acquire"]
 
@@ -135,14 +138,39 @@ def _duration(seconds: float) -> str:
     return f"{s // 3600} h {s % 3600 // 60:02d} min"
 
 
-def _refuse_cluster(campaign_file: Path, backend: str, address: str) -> None:
-    """`--cluster` is refused before anything starts: a real rig's runs belong to its PC, and a
-    simulated campaign's runs stay on this host's processes (RIG_CLUSTER is not read here)."""
-    why = ("rig.backend: ethercat is a real rig: its runs go on the rig's PC, never on a cluster"
-           if backend == "ethercat" else
-           "a simulated campaign's runs go on this host's processes (--workers); a prediction "
-           "goes on a cluster with `rig plan --cluster`")
-    fail([f"error: --cluster {address}: refused for {campaign_file}: {why}"])
+def _refuse_cluster(campaign_file: Path, campaign: Campaign, address: str,
+                    realtime: bool | None, live: bool) -> None:
+    """`--cluster` is refused before anything starts where it cannot go: a real rig's runs (or
+    an emulated segment's) belong to its PC, a paced run to this host's loop, and the live view
+    shows this host's runs (RIG_CLUSTER is not read here)."""
+    backend = campaign.spec.rig.backend
+    why = None
+    if backend == "ethercat":
+        why = ("rig.backend: ethercat is a real rig: its runs go on the rig's PC, never on a "
+               "cluster" if campaign.spec.rig.emulator is None else
+               "rig.emulator: the emulated segment is a veth link of this host: its runs go on "
+               "this host")
+    elif realtime:
+        why = "--realtime: a paced run goes on this host's loop; a cluster runs in virtual time"
+    elif live:
+        why = "--view/--rrd/--serve: the live view shows this host's runs; pass --no-view"
+    if why is not None:
+        fail([f"error: --cluster {address}: refused for {campaign_file}: {why}"])
+
+
+@contextlib.contextmanager
+def _cluster(address: str | None) -> Iterator[Executor | None]:
+    """The Dask cluster of `--cluster` (its client closed at the end), else None: local."""
+    if not address:
+        yield None
+        return
+    from sim.schema.executor import connect
+
+    executor = connect(address)
+    try:
+        yield executor
+    finally:
+        executor.client.close()
 
 
 def _confirm(yes: bool) -> Callable[[str], bool]:
@@ -201,19 +229,21 @@ def acquire(
     with input_errors():
         campaign = load_campaign(campaign_file)
         if cluster:
-            _refuse_cluster(campaign_file, campaign.spec.rig.backend, cluster)
+            _refuse_cluster(campaign_file, campaign, cluster, realtime,
+                            bool(view or rrd or serve))
         selection = Selection(scenario or None, levels or None, repetitions)
         select_plan(campaign, selection)   # a bad filter: exit 2 before anything is made
         progress = Progress(len(campaign.spec.levels_n),
                             selection.repetitions or campaign.spec.repetitions)
-        live = HubOptions(view=can_spawn_viewer() if view is None else view, rrd=rrd,
-                          serve=serve, bind=bind)
+        live = HubOptions(view=not cluster and (can_spawn_viewer() if view is None else view),
+                          rrd=rrd, serve=serve, bind=bind)
         try:
-            with live_factory(live, campaign.spec.name, campaign.spec.chirp.total_s) as sinks:
+            with live_factory(live, campaign.spec.name, campaign.spec.chirp.total_s) as sinks, \
+                    _cluster(cluster) as executor:
                 summaries = run_campaign(campaign, out=out, selection=selection, resume=resume,
                                          realtime=realtime, confirm=_confirm(yes),
                                          report=progress, workers=workers, sinks=sinks,
-                                         stop=stop)
+                                         stop=stop, executor=executor)
         except KeyboardInterrupt:   # before the campaign caught the signals, or after
             progress.close()
             typer.echo("stopped by Ctrl-C; continue with --resume", err=True)

@@ -20,14 +20,16 @@ from __future__ import annotations
 
 import importlib.metadata
 import os
+import time
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from contextlib import contextmanager
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor
+from concurrent.futures import wait as futures_wait
+from contextlib import closing, contextmanager
 from pathlib import Path
 from typing import Any, Protocol
 
 __all__ = ["CLUSTER_ENV", "CONNECT_TIMEOUT_S", "ClusterError", "DaskExecutor", "Executor",
-           "LocalExecutor", "Progress", "Reporting", "check_versions", "cluster_address",
+           "LocalExecutor", "Progress", "Reporting", "Stop", "check_versions", "cluster_address",
            "connect", "open_executor"]
 
 CLUSTER_ENV = "RIG_CLUSTER"
@@ -36,6 +38,9 @@ DIST = "rig"             # the distribution whose version workers must share
 
 Progress = Callable[[int, int], None]
 """Called with (tasks done, tasks in all) after each task ends."""
+Stop = Callable[[], bool]
+"""Polled while tasks run (every POLL_S): True cancels the tasks not done."""
+POLL_S = 0.2
 
 
 class ClusterError(ValueError):
@@ -43,12 +48,16 @@ class ClusterError(ValueError):
 
 
 class Executor(Protocol):
-    """Runs `fn(*args)` for each task's args and returns the results in task order."""
+    """Runs `fn(*args)` for each task's args: `map` returns the results in task order,
+    `completed` yields (task index, result) as tasks end, until `stop()` says to stop."""
 
     workers: int
 
     def map(self, fn: Callable[..., Any], tasks: Sequence[tuple],
             progress: Progress | None = None) -> list[Any]: ...
+
+    def completed(self, fn: Callable[..., Any], tasks: Sequence[tuple],
+                  stop: Stop | None = None) -> Iterator[tuple[int, Any]]: ...
 
     def check_visible(self, paths: Sequence[Path]) -> None: ...
 
@@ -62,18 +71,30 @@ class LocalExecutor:
     def map(self, fn: Callable[..., Any], tasks: Sequence[tuple],
             progress: Progress | None = None) -> list[Any]:
         """Results of `fn(*t)` for each task `t`, in task order."""
+        return _ordered(self.completed(fn, tasks), len(tasks), progress)
+
+    def completed(self, fn: Callable[..., Any], tasks: Sequence[tuple],
+                  stop: Stop | None = None) -> Iterator[tuple[int, Any]]:
+        """(index, result of `fn(*t)`) for each task `t` as it ends; `stop()` True (polled) or
+        a failed task drops the tasks not started."""
         if self.workers == 1 or len(tasks) <= 1:
-            results = []
-            for t in tasks:
-                results.append(fn(*t))
-                if progress is not None:
-                    progress(len(results), len(tasks))
-            return results
+            for i, t in enumerate(tasks):
+                if stop is not None and stop():
+                    return
+                yield i, fn(*t)
+            return
         pool = ProcessPoolExecutor(min(self.workers, len(tasks)))
         try:
             futures = {pool.submit(fn, *t): i for i, t in enumerate(tasks)}
-            return _ordered(as_completed(futures), futures, progress)
-        finally:  # Ctrl-C or a failed task: the queued tasks are dropped
+            pending = set(futures)
+            while pending and not (stop is not None and stop()):
+                done, pending = futures_wait(pending, timeout=POLL_S,
+                                             return_when=FIRST_COMPLETED)
+                for future in done:
+                    if stop is not None and stop():
+                        return  # the rest of this batch too: dropped, not reported
+                    yield futures[future], future.result()
+        finally:  # Ctrl-C, a stop or a failed task: the queued tasks are dropped
             pool.shutdown(wait=True, cancel_futures=True)
 
     def check_visible(self, paths: Sequence[Path]) -> None:
@@ -91,15 +112,30 @@ class DaskExecutor:
     def map(self, fn: Callable[..., Any], tasks: Sequence[tuple],
             progress: Progress | None = None) -> list[Any]:
         """Results of `fn(*t)` for each task `t`, in task order, whichever worker ends first."""
-        from distributed import as_completed as dask_completed
+        return _ordered(self.completed(fn, tasks), len(tasks), progress)
+
+    def completed(self, fn: Callable[..., Any], tasks: Sequence[tuple],
+                  stop: Stop | None = None) -> Iterator[tuple[int, Any]]:
+        """(index, result of `fn(*t)`) for each task `t` as it ends, on the cluster's workers;
+        `stop()` True (polled), Ctrl-C or a failed task cancels the others."""
+        from distributed import as_completed
 
         futures = {self.client.submit(fn, *t, pure=False): i for i, t in enumerate(tasks)}
+        pending = set(futures)
+        ended = as_completed(list(futures), loop=self.client.loop)
         try:
-            return _ordered(dask_completed(list(futures), loop=self.client.loop), futures,
-                            progress)
-        except BaseException:  # Ctrl-C or a failed task: the others are cancelled
-            self.client.cancel(list(futures))
-            raise
+            while pending and not (stop is not None and stop()):
+                batch = [next(ended)] if stop is None else ended.next_batch(block=False)
+                if not batch:
+                    time.sleep(POLL_S)
+                for future in batch:
+                    if stop is not None and stop():
+                        return  # the rest of the batch too: cancelled, not reported
+                    pending.discard(future)
+                    yield futures[future], future.result()
+        finally:
+            if pending:
+                self.client.cancel(list(pending))
 
     def check_visible(self, paths: Sequence[Path]) -> None:
         """Every worker sees each of `paths` with this host's size, before any task runs."""
@@ -132,17 +168,26 @@ class Reporting:
         """`inner.map`, reporting to `progress` or else this one's."""
         return self.inner.map(fn, tasks, progress or self.progress)
 
+    def completed(self, fn: Callable[..., Any], tasks: Sequence[tuple],
+                  stop: Stop | None = None) -> Iterator[tuple[int, Any]]:
+        """`inner.completed`, reporting each task's end."""
+        for done, item in enumerate(self.inner.completed(fn, tasks, stop), start=1):
+            self.progress(done, len(tasks))
+            yield item
+
     def check_visible(self, paths: Sequence[Path]) -> None:
         """`inner.check_visible`."""
         self.inner.check_visible(paths)
 
 
-def _ordered(completed: Any, futures: dict[Any, int], progress: Progress | None) -> list[Any]:
-    results: list[Any] = [None] * len(futures)
-    for done, future in enumerate(completed, start=1):
-        results[futures[future]] = future.result()
-        if progress is not None:
-            progress(done, len(futures))
+def _ordered(completed: Iterator[tuple[int, Any]], n: int,
+             progress: Progress | None) -> list[Any]:
+    results: list[Any] = [None] * n
+    with closing(completed):  # an exception here (Ctrl-C in `progress`) cancels the rest now
+        for done, (i, result) in enumerate(completed, start=1):
+            results[i] = result
+            if progress is not None:
+                progress(done, n)
     return results
 
 

@@ -1,6 +1,7 @@
-"""`--cluster`: `rig plan`, `rig simulate transmissibility` and `rig analyze` on a `dask scheduler`
-with two `dask worker` processes on loopback give the local results; a killed worker changes
-nothing; a scheduler that does not answer and `rig acquire` of a real rig are refused (exit 2)."""
+"""`--cluster`: `rig plan`, `rig simulate transmissibility`, `rig analyze` and `rig acquire` of a
+simulated campaign on a `dask scheduler` with two `dask worker` processes on loopback give the
+local results; a killed worker changes nothing; a scheduler that does not answer, and `rig
+acquire` of a real rig, in real time or with the live view, are refused (exit 2)."""
 
 from __future__ import annotations
 
@@ -214,16 +215,121 @@ def test_a_scheduler_that_does_not_answer_exits_2_naming_it(sim_campaign) -> Non
     assert f"--cluster {address}: no Dask scheduler answered within 5 s" in result.stderr
 
 
-def test_rig_acquire_of_a_real_rig_refuses_a_cluster(sim_campaign, tmp_path: Path) -> None:
+def test_rig_acquire_refuses_a_cluster_for_a_rig_a_paced_run_or_the_live_view(
+        sim_campaign, tmp_path: Path) -> None:
     sim = sim_campaign("real", seed=1)
     real = tmp_path / "real-rig.yaml"
     real.write_text(sim.read_text().replace(
         f"backend: sim, plant: {ROOT / 'configs/plant/pantograph.yaml'}",
         f"backend: ethercat, bus: {ROOT / 'configs/rig/reference.yaml'}"))
-    for path, why in [(real, "rig.backend: ethercat is a real rig"),
-                      (sim, "a simulated campaign's runs go on this host's processes")]:
-        result = run("acquire", path, "--cluster", "tcp://127.0.0.1:1", "--yes", "--no-view",
+    for path, extra, why in [
+            (real, ["--no-view"], "rig.backend: ethercat is a real rig"),
+            (sim, ["--no-view", "--realtime"], "--realtime: a paced run goes on this host's loop"),
+            (sim, ["--view"], "--view/--rrd/--serve: the live view shows this host's runs")]:
+        result = run("acquire", path, "--cluster", "tcp://127.0.0.1:1", "--yes", *extra,
                      "--out", tmp_path / path.stem)
         assert result.exit_code == EXIT_INPUT, result.output
         assert f"--cluster tcp://127.0.0.1:1: refused for {path}: {why}" in result.stderr
         assert not (tmp_path / path.stem).exists()
+    address = f"tcp://127.0.0.1:{free_port()}"
+    result = run("acquire", sim, "--cluster", address, "--yes", "--out", tmp_path / "none")
+    assert result.exit_code == EXIT_INPUT, result.output
+    assert f"--cluster {address}: no Dask scheduler answered within 5 s" in result.stderr
+    assert not (tmp_path / "none").exists()
+
+
+def _runs(folder: Path) -> dict[str, tuple]:
+    """Each run file's recorded columns and stop record, by its path in the folder."""
+    import h5py
+
+    found = {}
+    for path in sorted((folder / "runs").rglob("*.h5")):
+        with h5py.File(path, "r") as f:
+            status = f["stop"].attrs.get("status", b"")
+            status = status.decode() if isinstance(status, bytes) else status
+            found[str(path.relative_to(folder))] = (f["samples"][()].tobytes(), status)
+    return found
+
+
+def _acquire_campaign(sim_campaign) -> Path:
+    return short(sim_campaign("acq-cluster", seed=5, scenarios=("safe", "bolt-removed"),
+                              levels_n=(5, 13), repetitions=2, duration_s=12))
+
+
+def test_rig_acquire_of_a_simulated_campaign_on_the_cluster_writes_the_local_runs(
+        cluster: str, sim_campaign, tmp_path: Path) -> None:
+    """The same run files (samples byte for byte, status) and the same analysis as local
+    processes; the folder holds no partial file; the tasks ran on the cluster."""
+    campaign = _acquire_campaign(sim_campaign)
+    ok("acquire", campaign, "--yes", "--no-view", "--out", tmp_path / "local")
+    there = ok("acquire", campaign, "--yes", "--no-view", "--cluster", cluster, "--out",
+               tmp_path / "remote")
+    local, remote = _runs(tmp_path / "local"), _runs(tmp_path / "remote")
+    assert len(local) == 8 and remote == local
+    assert {status for _, status in local.values()} == {"complete"}
+    assert not list((tmp_path / "remote").rglob("*.part"))
+    assert "run_group_detached" in ran_on(cluster) and "8 complete" in there.stdout + there.stderr
+    for name in ("local", "remote"):
+        ok("analyze", tmp_path / name, "--workers", "1", "--json", tmp_path / f"{name}.json")
+    a, b = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("local", "remote"))
+    assert a["detections"] == b["detections"] and a["modes"] == b["modes"]
+
+
+def test_a_worker_killed_mid_acquisition_leaves_the_runs_unchanged(sim_campaign,
+                                                                   tmp_path: Path) -> None:
+    """SIGKILL of a worker once the first group is back: Dask runs its task again on the other;
+    the folder gets the runs of a local campaign, complete."""
+    from rig.campaign import RunEnded, Selection, run_campaign
+
+    campaign = load_campaign(_acquire_campaign(sim_campaign))
+    common = {"selection": Selection(), "resume": False, "realtime": False,
+              "confirm": lambda _: True}
+    run_campaign(campaign, out=tmp_path / "local", report=lambda _: None, workers=1, **common)
+    with dask_cluster(tmp_path) as (address, workers):
+        executor = connect(address)
+
+        def kill_one(event: object) -> None:
+            if isinstance(event, RunEnded) and workers[0].poll() is None:
+                os.kill(workers[0].pid, signal.SIGKILL)
+
+        try:
+            summaries = run_campaign(campaign, out=tmp_path / "remote", report=kill_one,
+                                     executor=executor, **common)
+        finally:
+            executor.client.close()
+        assert workers[0].wait(timeout=20) == -signal.SIGKILL
+    assert [s.status for s in summaries] == ["complete"] * 8
+    assert _runs(tmp_path / "remote") == _runs(tmp_path / "local")
+
+
+def test_a_stop_cancels_the_groups_not_done_and_resume_completes_them(
+        cluster: str, sim_campaign, tmp_path: Path) -> None:
+    """Ctrl-C (the stop signals' flag) once the first group is back: the groups not back are
+    cancelled and leave nothing in the folder; `--resume` on the cluster runs the rest."""
+    from rig.campaign import RunEnded, Selection, run_campaign
+    from rig.loop.signals import StopSignals
+
+    path = _acquire_campaign(sim_campaign)
+    stop = StopSignals()
+
+    def ctrl_c(event: object) -> None:
+        if isinstance(event, RunEnded):
+            stop.set(signal.SIGINT)
+
+    executor = connect(cluster)
+    try:
+        summaries = run_campaign(load_campaign(path), out=tmp_path / "out",
+                                 selection=Selection(), resume=False, realtime=False,
+                                 confirm=lambda _: True, report=ctrl_c, executor=executor,
+                                 stop=stop)
+    finally:
+        executor.client.close()
+    first = _runs(tmp_path / "out")
+    assert len(summaries) == len(first) == 2  # one group of 2 repetitions, whole
+    assert {status for _, status in first.values()} == {"complete"}
+    assert not list((tmp_path / "out").rglob("*.part"))
+    ok("acquire", path, "--yes", "--no-view", "--resume", "--cluster", cluster, "--out",
+       tmp_path / "out")
+    after = _runs(tmp_path / "out")
+    assert len(after) == 8 and {s for _, s in after.values()} == {"complete"}
+    assert all(after[k] == v for k, v in first.items())

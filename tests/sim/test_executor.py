@@ -145,7 +145,7 @@ def test_ctrl_c_cancels_the_tasks_on_the_cluster(local_cluster) -> None:
     try:
         with pytest.raises(KeyboardInterrupt):
             executor.map(time.sleep, [(0.05,)] * 8, ctrl_c)
-        assert len(cancelled) == 8
+        assert len(cancelled) == 7  # all but the one whose end reached `progress`
         assert {f.status for f in cancelled} == {"cancelled"}
     finally:
         executor.client.close()
