@@ -61,6 +61,10 @@ _READS = frozenset({APRD, FPRD, BRD})
 _READ_WRITES = frozenset({APRW, FPRW, BRW})
 _DL_LAST = 0x5611   # port 0 open with communication, ports 1-3 closed (end of the line)
 _DL_MIDDLE = 0x5A31  # ports 0 and 1 open with communication
+_DL_PDI_WATCHDOG = 0x0002  # "PDI watchdog reloaded": a terminal's application is running
+# As a real EK1100 + 6 terminals read (jeffective/gatorcat info.md, a dump of a real segment):
+# the coupler 0x5A31 (its E-bus terminals on port 1, X2 OUT on a closed port, no PDI watchdog),
+# every terminal but the last 0x5A33, the last 0x5613.
 
 StateListener = Callable[["SlaveController", int, int], None]
 """Called with (slave, old AL status, new AL status) on every AL status change."""
@@ -112,7 +116,7 @@ class SlaveController:
         struct.pack_into("<H", m, 0x0008, 0x0000)  # features: no DC
         m[0x0012:0x0014] = self.eeprom[8:10]  # alias from SII word 4
         m[0x0140:0x0142] = self.eeprom[0:2]   # PDI control from SII word 0
-        struct.pack_into("<H", m, 0x0110, _DL_LAST)
+        struct.pack_into("<H", m, 0x0110, self._dl(_DL_LAST))
         struct.pack_into("<HHH", m, _AL_STATUS, INIT, 0, 0)
         struct.pack_into("<H", m, _WD_DIVIDER, 2498)  # 100 us per tick
         struct.pack_into("<H", m, _WD_PDI, 1000)
@@ -137,7 +141,12 @@ class SlaveController:
 
     def set_link(self, next_connected: bool) -> None:
         """DL status: port 1 open with communication when a slave follows on the line."""
-        struct.pack_into("<H", self.mem, 0x0110, _DL_MIDDLE if next_connected else _DL_LAST)
+        struct.pack_into("<H", self.mem, 0x0110,
+                         self._dl(_DL_MIDDLE if next_connected else _DL_LAST))
+
+    def _dl(self, ports: int) -> int:
+        """DL status: the ports' bits and, for a terminal, its PDI watchdog's."""
+        return ports | (_DL_PDI_WATCHDOG if self.terminal.pdi else 0)
 
     def fall(self, state: int, code: int) -> None:
         """The slave's application drops to `state` with the error flag and AL status `code`

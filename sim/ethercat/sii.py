@@ -1,7 +1,8 @@
 """The SII EEPROM image of an emulated slave: identity header and the categories SOEM reads.
 
 Layout (ETG.1000.6, word addresses): 0x00-0x07 ESC configuration with its CRC-8 in word 0x07,
-0x08 vendor id, 0x0A product code, 0x0C revision, 0x0E serial (u32 each), 0x18/0x19 receive
+0x08 vendor id, 0x0A product code, 0x0C revision, 0x0E serial (u32 each), 0x14-0x17 the
+bootstrap mailboxes (receive offset and size, send offset and size), 0x18/0x19 receive
 mailbox (master -> slave) offset and size, 0x1A/0x1B send mailbox offset and size (0: no mailbox,
 hence no CoE), 0x1C mailbox protocols (0x0004: CoE), 0x3E size, 0x3F version; categories from
 0x40, each {type u16, size in words u16, data}: 10 strings, 30 general (data byte 3: the name's
@@ -12,9 +13,11 @@ SII's CoE details offer SDO, SDO information and PDO assignment, not complete ac
 has SOEM size the images from categories 50/51 (`ecx_siiPDO`). Either way SOEM programs the SMs
 from category 41.
 
-The addresses: mailboxes at 0x1000 (out) and 0x1080 (in), 128 bytes each (SOEM's own defaults,
-`EC_DEFAULTMBXSM0/1`, when a slave gives none), process data behind them at 0x1100 (outputs) and
-0x1180 (inputs). The terminals' ESI files, which would give each terminal's own, were not at hand
+The addresses: mailboxes at 0x1000 (out) and 0x1080 (in), 128 bytes each, process data behind
+them at 0x1100 (outputs) and 0x1180 (inputs), and the bootstrap mailboxes at 0x1000 and 0x10F4,
+244 bytes each (words 0x14-0x17): what the SII of real EL3314, EL3062, EL3048 and EL7041 terminals
+reads (jeffective/gatorcat info.md, a dump of a real segment), and SOEM's own defaults
+(`EC_DEFAULTMBXSM0/1`). The EL3356's, EL5101's and EL41x2's own ESI files were not at hand
 (docs/ethercat.md).
 """
 
@@ -30,6 +33,8 @@ MAILBOX_OUT_START = 0x1000
 """Physical start of the master -> slave mailbox (SM0)."""
 MAILBOX_IN_START = 0x1080
 """Physical start of the slave -> master mailbox (SM1)."""
+BOOTSTRAP_BYTES = 244
+"""Size of each bootstrap mailbox (receive at MAILBOX_OUT_START, send behind it)."""
 COE_DETAILS = 0x07
 """SDO (0x01), SDO information (0x02), PDO assignment (0x04); no PDO configuration (the mapping
 is fixed), no complete access (SOEM's ECT_COEDET_* bits)."""
@@ -119,6 +124,8 @@ def build_sii(*, vendor_id: int, product_code: int, revision: int, serial: int, 
     struct.pack_into("<IIII", header, 0x10, vendor_id, product_code, revision, serial)
     struct.pack_into("<HH", header, 0x7C, 0x000F, 0x0001)  # size: 2 kbit - 1 units; version 1
     if mailbox_bytes:
+        struct.pack_into("<HHHH", header, 0x28, MAILBOX_OUT_START, BOOTSTRAP_BYTES,
+                         MAILBOX_OUT_START + BOOTSTRAP_BYTES, BOOTSTRAP_BYTES)
         struct.pack_into("<HHHHH", header, 0x30, MAILBOX_OUT_START, mailbox_bytes,
                          MAILBOX_IN_START, mailbox_bytes, 0x0004)
     body = _category(_CAT_STRINGS, text)

@@ -60,7 +60,7 @@ def _no_objects() -> tuple[CoeObject, ...]:
 class Terminal:
     """An emulated slave: identity, every PDO it offers (0x16xx outputs, 0x1Axx inputs), its
     default assignment (`rx`: SM2, `tx`: SM3), groups of PDOs that exclude each other, its own
-    CoE objects, and whether it has a mailbox (CoE)."""
+    CoE objects, whether it has a mailbox (CoE) and an application behind its PDI."""
 
     name: str
     product_code: int
@@ -75,6 +75,9 @@ class Terminal:
     vendor_id: int = BECKHOFF
     load_cell_update_s: float | None = None
     """An EL3356's process-data update period, s (0: every cycle); None: not a load cell."""
+    pdi: bool = True
+    """Whether an application sits behind the ESC's process data interface (every terminal; not
+    the coupler): its DL status reads "PDI watchdog reloaded" (bit 1)."""
 
     def pdo(self, index: int) -> Pdo:
         """The PDO with this index."""
@@ -285,7 +288,7 @@ def safe_outputs(value: Callable[[int, int], int | float | str], channels: int,
 _AI_STATUS = {1: "Underrange", 2: "Overrange", 7: "Error", 16: "TxPDO Toggle"}
 
 CATALOGUE: tuple[Terminal, ...] = (
-    Terminal("EK1100", 0x044C2C52, 0x00120000, "EtherCAT coupler", mailbox=False),
+    Terminal("EK1100", 0x044C2C52, 0x00120000, "EtherCAT coupler", mailbox=False, pdi=False),
     EL3356, EL3356_0010,
     Terminal("EL3102", 0x0C1E3052, 0x00140000, "2-channel analog input +-10 V, 16 bit",
              pdos=tuple(Pdo(0x1A00 + 2 * ch, f"AI Standard Channel {ch + 1}",

@@ -97,11 +97,14 @@ def test_sii_reads_back_as_soem_reads_it(terminal):
     assert (vendor, product, revision, serial) == (terminal.vendor_id, terminal.product_code,
                                                    terminal.revision, 7)
     general = _find(image, 30) + 2
-    if terminal.mailbox:  # mailboxes at 0x1000 / 0x1080, CoE, its details (SDO, info, assign)
+    # as real EL3xxx terminals' SII reads (jeffective/gatorcat info.md): mailboxes at 0x1000 /
+    # 0x1080 (128 bytes), bootstrap 0x1000 / 0x10F4 (244 bytes), CoE, its details
+    if terminal.mailbox:
         assert struct.unpack_from("<HHHHH", image, 0x30) == (0x1000, 128, 0x1080, 128, 0x0004)
+        assert struct.unpack_from("<HHHH", image, 0x28) == (0x1000, 244, 0x10F4, 244)
         assert image[general + 5] == 0x07
     else:                 # the coupler: no mailbox, no CoE
-        assert struct.unpack_from("<HHHHH", image, 0x30) == (0, 0, 0, 0, 0)
+        assert struct.unpack_from("<HHHHHHHHH", image, 0x28) == (0,) * 9
         assert image[general + 5] == 0
     assert _string1(image) == terminal.name
     assert _pdo_bits(image, 50) == ({3: 8 * terminal.input_bytes} if terminal.inputs else {})
@@ -314,6 +317,15 @@ def test_a_dac_whose_watchdog_is_disabled_holds_its_last_output(disabled):
     assert dac.output_image() == held
     _request(seg, INIT, now=11.0)  # the master back: the safe state again
     assert dac.output_image() == bytes(4)
+
+
+def test_the_dl_status_reads_as_a_real_ek1100_segment():
+    """As a real EK1100 and its terminals read (jeffective/gatorcat info.md, a dump of a real
+    segment): the coupler's terminals on its port 1, no PDI watchdog on the coupler; every
+    terminal's watchdog reloaded; the last one's port 1 closed."""
+    seg = _segment("EK1100", "EL3356", "EL5101", "EL4132")
+    dl = [struct.unpack_from("<H", s.mem, 0x0110)[0] for s in seg.slaves]
+    assert dl == [0x5A31, 0x5A33, 0x5A33, 0x5613]
 
 
 def test_cable_pull_leaves_the_slaves_beyond_unreachable():
