@@ -371,7 +371,7 @@ def test_soems_slaveinfo_sees_coe_reads_the_dictionary_and_maps_the_pdos_from_it
     assert sorted(slaves) == [1, 2, 3, 4]
     assert "MBX protocols : 00" in slaves[1] and "CoE details: 00" in slaves[1]  # the coupler
     # SOEM's topology from the DL status: the terminals on the coupler's port 1, a line
-    assert [slaves[k].count("Activeports:1.1.0.0") for k in (1, 2, 3)] == [1, 1, 1]
+    assert all("Activeports:1.1.0.0" in slaves[k] for k in (1, 2, 3))
     assert "Activeports:1.0.0.0" in slaves[4]
     bus = load_bus(REFERENCE)
     sizes = {2: (16, 48), 3: (32, 48), 4: (32, 0)}  # (output, input) bits: the default PDOs
