@@ -4,8 +4,11 @@ The writer (`rig.recorder`), the reader (`analysis.dataset`), the campaign (`rig
 fake campaign of the tests (`rig.testing.campaign`), `rig analyze` and `rig view` all take them
 from here. Layout and meaning of every object: docs/hdf5-format.md.
 
-    /                  attrs format = "rig.run", format_version = 1
-    /start             attrs (start record); config_yaml (dataset), backend_details, metadata
+    /                  attrs format = "rig.run", format_version = 2
+    /start             attrs (start record); config_yaml (dataset), backend_details, metadata,
+                       channels (dataset, version 2: the channel table as JSON,
+                       `sim.schema.channels.table_json`; version 1 files have none and mean
+                       `sim.schema.channels.DEFAULT_TABLE`)
     /samples           rows x channels, float64, attrs columns, units, descriptions, dtypes
     /stop              attrs (stop record, `STOP_FIELDS`), status "running" until the end
 """
@@ -18,23 +21,25 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-__all__ = ["ASIDE", "BUS_COUNTS", "CONFIG_YAML", "FORMAT", "FORMAT_VERSION", "HDF5_LIBVER",
-           "METADATA", "RUNS",
-           "SAMPLES", "START", "STOP", "STOP_FIELDS", "SUPPORTED_VERSIONS", "RunFileError",
-           "RunMetadata", "Truth", "run_files"]
+__all__ = ["ASIDE", "BUS_COUNTS", "CHANNELS", "CONFIG_YAML", "FORMAT", "FORMAT_VERSION",
+           "HDF5_LIBVER", "METADATA", "RUNS", "SAMPLES", "START", "STOP", "STOP_FIELDS",
+           "SUPPORTED_VERSIONS", "RunFileError", "RunMetadata", "Truth", "run_files"]
 
 FORMAT = "rig.run"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""2: the channel table (`CHANNELS`) and a column per channel; 1: force and displacement only."""
 HDF5_LIBVER = ("v110", "v110")
 """HDF5 object formats the run files are written with (h5py `libver`, low and high bound):
 those of HDF5 1.10, which SWMR needs and the HDF5 tools of a stable Debian (12: 1.10.8) read;
 with "latest" (HDF5 1.14's formats) Debian 12's `h5dump` cannot read a bool attribute."""
-SUPPORTED_VERSIONS = (1,)
+SUPPORTED_VERSIONS = (1, 2)
 """Versions the reader reads."""
 
 START, SAMPLES, STOP = "start", "samples", "stop"
 CONFIG_YAML, METADATA, BACKEND_DETAILS = "start/config_yaml", "start/metadata", \
     "start/backend_details"
+CHANNELS = "start/channels"
+"""The channel table (format version 2): a UTF-8 JSON dataset."""
 RUNS, ASIDE = "runs", "aside"
 """A campaign folder's run files, and the files of interrupted runs set aside before a rerun."""
 
