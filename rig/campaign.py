@@ -167,7 +167,8 @@ def make_backend(campaign: Campaign, run: PlannedRun) -> tuple[Backend, float]:
 
         plant = campaign.plant
         assert plant is not None
-        return SimBackend(plant, run.scenario, run_seed(rig.seed, run)), plant.cycle_s
+        return (SimBackend(plant, run.scenario, run_seed(rig.seed, run), campaign.channels),
+                plant.cycle_s)
     from rig.backends.ethercat import EthercatBackend
 
     bus = campaign.bus
@@ -220,7 +221,7 @@ def execute_run(campaign: Campaign, folder: CampaignFolder, run: PlannedRun, *,
         extra.append(ProgressSink(run.run_id, excitation, progress))
     t0 = time.monotonic()
     result = run_once(backend, excitation, recorder, limits=spec.limits, realtime=realtime,
-                      ramp_s=spec.ramp_s, stop=stop, sinks=extra)
+                      ramp_s=spec.ramp_s, stop=stop, sinks=extra, table=campaign.channels)
     seconds = time.monotonic() - t0
     if result.status == "complete" and learning:
         profile_path.parent.mkdir(parents=True, exist_ok=True)   # the file read in blocks:

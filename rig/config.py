@@ -14,7 +14,7 @@ every later step uses (the runs, the worker processes, which receive it pickled,
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
 
 import yaml
 from pydantic import Field, model_validator
@@ -24,9 +24,20 @@ from rig.loop.limits import Limits
 from rig.manifest import RESERVED
 from rig.stimulus.control import ControlConfig
 from rig.stimulus.excitation import ChirpConfig
-from sim.schema.configfile import ConfigError, KeyProblems, StrictModel, parse_model, read_text
+from sim.schema.channels import DEFAULT_TABLE, INPUTS_SIM, Channel, validate_table
+from sim.schema.configfile import (
+    ConfigError,
+    KeyProblems,
+    StrictModel,
+    located,
+    parse_model,
+    read_text,
+)
 
 __all__ = ["Campaign", "CampaignFile", "load_campaign"]
+
+if TYPE_CHECKING:
+    from sim.plant_config import PlantConfig
 
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
@@ -104,6 +115,8 @@ class CampaignFile(StrictModel):
     settle_s: NonNegative = 1.0     # rest between runs, s (simulated in virtual time)
     output: str | None = None       # default out/<name>, relative to the working directory
     analysis: AnalysisSection = AnalysisSection()
+    channels: list[Channel] | None = None  # the channel table (sim.schema.channels); None: the
+    # load cell's force (the reference) and the encoder's displacement at the driven point
 
     @model_validator(mode="after")
     def _consistent(self) -> CampaignFile:
@@ -119,6 +132,9 @@ class CampaignFile(StrictModel):
                              self.reference))
         if len(set(self.levels_n)) != len(self.levels_n):
             problems.append((("levels_n",), "levels must be distinct", self.levels_n))
+        if self.channels is not None:
+            problems += [(("channels", *key), message, value)
+                         for key, message, value in validate_table(self.channels)]
         if problems:
             raise KeyProblems(problems)
         return self
@@ -143,7 +159,7 @@ class Campaign:
     `emulator_plant`: the emulated segment's), with their absolute paths (`plant_path`, ...)."""
 
     def __init__(self, path: Path, spec: CampaignFile, text: str) -> None:
-        from sim.plant_config import PlantConfig, load_plant
+        from sim.plant_config import load_plant
         from sim.schema.bus import BusConfig, load_bus
 
         self.path = path
@@ -157,6 +173,18 @@ class Campaign:
         self.bus: BusConfig | None = load_bus(self.bus_path) if self.bus_path else None
         self.emulator_plant: PlantConfig | None = (load_plant(self.emulator_plant_path)
                                                    if self.emulator_plant_path else None)
+
+    @property
+    def channels(self) -> tuple[Channel, ...]:
+        """The channel table: the file's, else `DEFAULT_TABLE`; a node `driven` is the plant's
+        driven mass (sim)."""
+        table = tuple(self.spec.channels) if self.spec.channels is not None else DEFAULT_TABLE
+        driven = (self.plant.structure.masses[self.plant.driven].name
+                  if self.plant is not None else None)
+        if driven is None:
+            return table
+        return tuple(c.model_copy(update={"node": driven}) if c.node == "driven" else c
+                     for c in table)
 
     def _absolute(self, relative: str | None) -> Path | None:
         return None if relative is None else self.resolve(relative).resolve()
@@ -198,4 +226,49 @@ def load_campaign(path: str | Path) -> Campaign:
         if not full.is_file():
             raise ConfigError(str(path), [f"{path}: {dotted}: no such file {full} "
                                           f"(got {value!r})"])
-    return Campaign(path, spec, text)
+    campaign = Campaign(path, spec, text)
+    problems = _channel_problems(campaign)
+    if problems:
+        raise located(text, str(path), problems)
+    return campaign
+
+
+def _channel_problems(campaign: Campaign) -> list[tuple[tuple[str | int, ...], str, object]]:
+    """The channel table against the rig: on the simulated rig each input is one it has and each
+    node a mass or a detachable member of its plant; the ethercat backend reads the bus file's
+    force and displacement only (yet)."""
+    if campaign.spec.channels is None:
+        return []
+    problems: list[tuple[tuple[str | int, ...], str, object]] = []
+    plant = campaign.plant
+    nodes = _plant_nodes(plant) if plant is not None else set()
+    driven = plant.structure.masses[plant.driven].name if plant is not None else "driven"
+    for i, c in enumerate(campaign.spec.channels):
+        if plant is not None:
+            if c.input not in INPUTS_SIM:
+                problems.append((("channels", i, "input"), f"expected one of the simulated "
+                                 f"rig's inputs {list(INPUTS_SIM)}", c.input))
+            if c.input == "model" and c.quantity not in ("displacement", "velocity",
+                                                         "acceleration"):
+                problems.append((("channels", i, "quantity"), "a simulated sensor (input: model) "
+                                 "measures displacement, velocity or acceleration", c.quantity))
+            if c.node != "driven" and c.node not in nodes:
+                problems.append((("channels", i, "node"), f"expected a node of the plant "
+                                 f"{plant.name!r} ({', '.join(sorted(nodes))}, or driven)", c.node))
+            if c.input in ("load_cell", "encoder") and c.node not in ("driven", driven):
+                problems.append((("channels", i, "node"), f"the {c.input} is at the driven mass "
+                                 f"{driven!r}", c.node))
+        elif c.input not in ("load_cell", "encoder"):
+            problems.append((("channels", i, "input"), "the ethercat backend reads the bus "
+                             "file's force (load_cell) and displacement (encoder) only, yet",
+                             c.input))
+    return problems
+
+
+def _plant_nodes(plant: PlantConfig) -> set[str]:
+    """Where a simulated sensor can sit: the structure's masses and every scenario's detachable
+    members."""
+    nodes = {m.name for m in plant.structure.masses}
+    for scenario in plant.damage.values():
+        nodes |= {d.name for d in scenario.detach}
+    return nodes

@@ -37,7 +37,7 @@ import h5py
 import numpy as np
 
 from rig.backends.base import BusStats
-from rig.loop.channels import CHANNELS, Channel
+from sim.schema.channels import table_json
 from sim.schema.runfile import (
     BACKEND_DETAILS,
     CONFIG_YAML,
@@ -50,6 +50,7 @@ from sim.schema.runfile import (
     STOP,
     STOP_FIELDS,
 )
+from sim.schema.runfile import CHANNELS as CHANNELS_JSON
 
 if TYPE_CHECKING:
     from rig.loop.sinks import RunResult, StartRecord
@@ -100,8 +101,7 @@ class Recorder:
     lossless = True
 
     def __init__(self, path: str | Path, *, config_yaml: str,
-                 metadata: Mapping[str, str | int | float | bool],
-                 channels: tuple[Channel, ...] = CHANNELS) -> None:
+                 metadata: Mapping[str, str | int | float | bool]) -> None:
         self.path = Path(path)
         if self.path.exists():
             raise RecorderError(f"path: expected a new file (run files are never overwritten), "
@@ -112,7 +112,6 @@ class Recorder:
                                     f"got {type(value).__name__}")
         self.config_yaml = config_yaml
         self.metadata = dict(metadata)
-        self.channels = channels
         self.rows = 0            # rows appended to `samples`
         self.rows_flushed = 0    # rows covered by the last good flush
         self._file: h5py.File | None = None
@@ -168,13 +167,15 @@ class Recorder:
         meta = f.create_group(METADATA)
         for key, value in self.metadata.items():
             meta.attrs[key] = value
-        width = len(self.channels)
+        f.create_dataset(CHANNELS_JSON, data=table_json(start.table), dtype=h5py.string_dtype())
+        columns = start.channels
+        width = len(columns)
         self._samples = f.create_dataset(SAMPLES, shape=(0, width), maxshape=(None, width),
                                          chunks=(CHUNK_ROWS, width), dtype="f8",
                                          fillvalue=np.nan)
-        self._samples.attrs["columns"] = [c.name for c in self.channels]
-        self._samples.attrs["units"] = [c.unit for c in self.channels]
-        self._samples.attrs["descriptions"] = [c.description for c in self.channels]
+        self._samples.attrs["columns"] = [c.name for c in columns]
+        self._samples.attrs["units"] = [c.unit for c in columns]
+        self._samples.attrs["descriptions"] = [c.description for c in columns]
         self._samples.attrs["dtypes"] = ["float64"] * width
         stop = f.create_group(STOP)
         for name, (dtype, placeholder) in STOP_FIELDS.items():
@@ -242,6 +243,7 @@ class Recorder:
             "loop_cpu": -1 if thread.cpu is None else thread.cpu,
             "loop_thread_notes": thread.notes,
             "sink_errors": "; ".join(f"{k}: {v}" for k, v in result.sink_errors.items()),
+            "channel_warnings": result.channel_warnings,
         }
         bus = astuple(result.bus) if result.bus is not None else (-1,) * len(fields(BusStats))
         values.update({f"bus_{f.name}": n for f, n in zip(fields(BusStats), bus, strict=True)})

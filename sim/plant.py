@@ -482,6 +482,11 @@ class Plant:
         v = self._asm.vel(0)
         return self._a[1][v:v + self._asm.n_dof].copy()
 
+    def state_of(self, dof: int) -> tuple[float, float]:
+        """True displacement (m) and velocity (m/s) of DOF `dof` (see `labels`), no copy."""
+        z, asm = self._a[1], self._asm
+        return float(z[asm.pos(dof)]), float(z[asm.vel(dof)])
+
     @property
     def contacts(self) -> tuple[tuple[str, ...], ...]:
         """The joints on each contact DOF (joints on one mass act as one contact)."""

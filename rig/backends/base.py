@@ -27,6 +27,9 @@ class Sample:
 
     force_n: float = 0.0
     displacement_m: float = 0.0
+    responses: list[float] = field(default_factory=list)
+    """The other channels' values (SI), in the order of the run's `ch_<name>` columns; the list
+    is made once per run and refilled."""
     ok: bool = True
     bad_cycles: int = 0  # consecutive bad cycles so far (0 when ok)
     why: str = ""        # of the last bad cycle

@@ -158,6 +158,28 @@ def _refuse_cluster(campaign_file: Path, campaign: Campaign, address: str,
         fail([f"error: --cluster {address}: refused for {campaign_file}: {why}"])
 
 
+def _check_calibrations(campaign_file: Path, campaign: Campaign, strict: bool) -> None:
+    """A channel whose calibration is past due: a warning, or with `strict` exit 2 (before
+    anything starts)."""
+    import datetime
+
+    from sim.schema.configfile import located
+
+    today = datetime.datetime.now(datetime.UTC).date()
+    late = [(i, c) for i, c in enumerate(campaign.spec.channels or [])
+            if c.calibration is not None and c.calibration.due < today]
+    lines = located(campaign.text, str(campaign_file), [
+        (("channels", i, "calibration", "due"),
+         f"channel {c.name!r} ({c.sensor.make} {c.sensor.model} #{c.sensor.serial}) was due for "
+         f"calibration {(today - c.calibration.due).days} day(s) ago",
+         c.calibration.due.isoformat())
+        for i, c in late if c.calibration is not None]).problems
+    if lines and strict:
+        fail([f"error: {line} (--strict)" for line in lines])
+    for line in lines:
+        typer.echo(f"warning: {line}", err=True)
+
+
 @contextlib.contextmanager
 def _cluster(address: str | None) -> Iterator[Executor | None]:
     """The Dask cluster of `--cluster` (its client closed at the end), else None: local."""
@@ -217,6 +239,9 @@ def acquire(
             "--bind", help="IP address to serve on (--serve): loopback by default; one "
                       "other hosts can reach is warned of (no authentication).")] = "127.0.0.1",
         cluster: ClusterOption = None,
+        strict: Annotated[bool, typer.Option(
+            "--strict", help="Refuse a channel whose calibration is past its due date (default: "
+                             "a warning).")] = False,
 ) -> None:
     """Run a campaign: scenarios x levels x repetitions of a constant-force chirp, into HDF5."""
     from rig.campaign import Selection, run_campaign, select_plan
@@ -231,6 +256,7 @@ def acquire(
         if cluster:
             _refuse_cluster(campaign_file, campaign, cluster, realtime,
                             bool(view or rrd or serve))
+        _check_calibrations(campaign_file, campaign, strict)
         selection = Selection(scenario or None, levels or None, repetitions)
         select_plan(campaign, selection)   # a bad filter: exit 2 before anything is made
         progress = Progress(len(campaign.spec.levels_n),

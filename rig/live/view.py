@@ -48,7 +48,7 @@ from rig.live.wire import (
     open_message,
     write_frame,
 )
-from rig.loop.channels import COLUMN
+from rig.loop.channels import CHANNELS, COLUMN
 from sim.schema.configfile import ConfigError, parse_data
 
 if TYPE_CHECKING:
@@ -164,7 +164,8 @@ class LiveView:
         first = round(rows[0, _T] / self._cycle_s)
         self.missed += max(first - self._next_row, 0)
         self._next_row = first + len(rows)
-        if self._send(b"r", np.ascontiguousarray(rows, dtype=np.float64)):  # the ring's copy
+        # the loop's columns (the view shows them; a table's extra channels are not streamed)
+        if self._send(b"r", np.ascontiguousarray(rows[:, :len(CHANNELS)], dtype=np.float64)):
             self.rows += len(rows)
 
     def flush(self) -> None:

@@ -6,9 +6,13 @@ dtype, meaning) into every run file, and readers look columns up by name.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
-__all__ = ["CHANNELS", "COLUMN", "Channel"]
+from sim.schema.channels import Channel as TableChannel
+from sim.schema.channels import column
+
+__all__ = ["CHANNELS", "COLUMN", "Channel", "extra_channels", "run_columns"]
 
 
 @dataclass(frozen=True)
@@ -35,3 +39,16 @@ CHANNELS: tuple[Channel, ...] = (
 )
 
 COLUMN: dict[str, int] = {c.name: i for i, c in enumerate(CHANNELS)}
+
+
+def extra_channels(table: Sequence[TableChannel]) -> list[TableChannel]:
+    """The table's channels with a column of their own (`ch_<name>`), in order: the backend's
+    `Sample.responses`."""
+    return [c for c in table if column(c) not in COLUMN]
+
+
+def run_columns(table: Sequence[TableChannel]) -> tuple[Channel, ...]:
+    """A run's columns: `CHANNELS`, then one per `extra_channels` (SI)."""
+    return CHANNELS + tuple(
+        Channel(column(c), c.si_unit, f"{c.quantity} at {c.node} {c.direction} ({c.input}), "
+                                      f"channel {c.name!r}") for c in extra_channels(table))

@@ -35,8 +35,9 @@ from collections.abc import Sequence
 from dataclasses import replace
 from typing import Protocol, runtime_checkable
 
-from rig.backends.base import Backend, CountsBus
-from rig.loop.channels import CHANNELS, COLUMN
+from rig.backends.base import Backend, BackendError, CountsBus
+from rig.loop.channel_levels import ChannelLevels
+from rig.loop.channels import CHANNELS, COLUMN, run_columns
 from rig.loop.limits import Limits
 from rig.loop.ring import RingBuffer
 from rig.loop.signals import StopSignals, catching, stop_reason
@@ -51,6 +52,8 @@ from rig.loop.timing import (
     loop_cpu,
     realtime_thread,
 )
+from sim.schema.channels import DEFAULT_TABLE
+from sim.schema.channels import Channel as TableChannel
 
 __all__ = ["LoopError", "ReportsControlQuality", "RunResult", "StartRecord", "Stimulus", "Stop",
            "run_once"]
@@ -153,8 +156,10 @@ class _Loop:
 
     def __init__(self, backend: Backend, stimulus: Stimulus, ring: RingBuffer,
                  pacer: Pacer | VirtualPacer, request: _StopRequest, stop: Stop | None,
-                 *, limits: Limits, period_s: float, ramp_s: float, realtime: bool) -> None:
+                 *, limits: Limits, period_s: float, ramp_s: float, realtime: bool,
+                 levels: ChannelLevels) -> None:
         self.backend, self.stimulus, self.ring, self.pacer = backend, stimulus, ring, pacer
+        self.levels = levels
         self.request, self.stop, self.limits = request, stop, limits
         self.period_s, self.ramp_s, self.realtime = period_s, ramp_s, realtime
         self.histogram = LatenessHistogram(period_s)
@@ -168,7 +173,11 @@ class _Loop:
         if self.realtime:
             self.thread = realtime_thread(LOOP_PRIORITY, cpu=loop_cpu())
         try:
-            self.backend.exchange(0.0)  # priming exchange, as in simple_test.c
+            primed = self.backend.exchange(0.0)  # priming exchange, as in simple_test.c
+            if len(primed.responses) != self.levels.extra:
+                raise BackendError(f"the backend gives {len(primed.responses)} response "
+                                   f"value(s), the channel table {self.levels.extra} "
+                                   f"({', '.join(self.levels.extra_names) or 'none'})")
             self._cycles()
         except Exception as exc:  # the backend failed (or a bug here): no further exchange
             self.request.fail(f"backend fault: {describe_error(exc)}", Cause.BACKEND)
@@ -190,6 +199,8 @@ class _Loop:
         add_lateness = self.histogram.add if self.realtime else None
         max_force, max_disp, max_drive = lim.max_force_n, lim.max_displacement_m, lim.max_drive_v
         max_step = lim.max_drive_slew_v_per_s * period
+        first_extra, n_extra = len(CHANNELS), self.levels.extra
+        checks, over = self.levels.checks, self.levels.over
         k = consecutive_bad = 0
         drive = ramp_from = 0.0
         ramp_end = ramp_n = -1  # ramping once ramp_end >= 0
@@ -204,6 +215,16 @@ class _Loop:
             row[_TARGET], row[_AMPLITUDE] = stim.target_force_n, stim.force_amplitude_n
             row[_DRIVE_AMPLITUDE], row[_LATENESS] = stim.drive_amplitude_v, lateness_ns * 1e-9
             row[_OK] = 1.0 if ok else 0.0
+            if n_extra:
+                responses = sample.responses
+                for j in range(n_extra):
+                    row[first_extra + j] = responses[j]
+            for col, warning, abort, j in checks:  # the channels' warning and abort levels
+                value = abs(row[col])
+                if value > warning:
+                    over(j, value)
+                    if value > abort and ramp_end < 0:
+                        request.abort(self.levels.abort_reason(j, value), Cause.LIMIT)
             commit()
             k += 1
             self.cycles = k
@@ -290,8 +311,10 @@ class _Loop:
 
 def run_once(backend: Backend, stimulus: Stimulus, recorder: Sink | None, *, limits: Limits,
              realtime: bool, ramp_s: float, stop: Stop | None = None,
-             sinks: Sequence[Sink] = ()) -> RunResult:
-    """One run (see the module docstring); `recorder` and `sinks` are fed from the ring."""
+             sinks: Sequence[Sink] = (),
+             table: Sequence[TableChannel] = DEFAULT_TABLE) -> RunResult:
+    """One run (see the module docstring); `recorder` and `sinks` are fed from the ring; `table`:
+    the channels measured (the backend's `Sample.responses` are its `extra_channels`)."""
     if not (math.isfinite(ramp_s) and ramp_s >= 0):
         raise LoopError(f"ramp_s: expected a finite value >= 0 s, got {ramp_s!r}")
     all_sinks = ([recorder] if recorder is not None else []) + list(sinks)
@@ -302,12 +325,13 @@ def run_once(backend: Backend, stimulus: Stimulus, recorder: Sink | None, *, lim
         raise
     period_s = info.cycle_s
     reserve = ramp_cycles(limits.max_drive_v, ramp_s, period_s, limits.max_drive_slew_v_per_s) + 2
-    ring = RingBuffer(math.ceil(RING_S / period_s) + reserve, len(CHANNELS), reserve=reserve)
+    columns = run_columns(table)
+    ring = RingBuffer(math.ceil(RING_S / period_s) + reserve, len(columns), reserve=reserve)
     pacer = Pacer(period_s) if realtime else VirtualPacer()
     request = _StopRequest()
     loop = _Loop(backend, stimulus, ring, pacer, request, stop, limits=limits, period_s=period_s,
-                 ramp_s=ramp_s, realtime=realtime)
-    start = StartRecord(time.time(), realtime, info, limits, ramp_s)
+                 ramp_s=ramp_s, realtime=realtime, levels=ChannelLevels(table))
+    start = StartRecord(time.time(), realtime, info, limits, ramp_s, columns, tuple(table))
     _begin_sinks(all_sinks, start, backend)
     cpu = loop_cpu() if realtime else None
     threads = [SinkThread(s, ring.reader(s.name, lossless=s.lossless), pacer, request.sink_failed,
@@ -377,7 +401,8 @@ def _result(loop: _Loop, request: _StopRequest, ring: RingBuffer,
         lateness=loop.histogram.summary(), thread=loop.thread, end_time_unix_s=time.time(),
         control_quality_db=quality,
         sink_errors={t.sink.name: t.error for t in threads if t.error is not None},
-        bus=replace(loop.backend.stats) if isinstance(loop.backend, CountsBus) else None)
+        bus=replace(loop.backend.stats) if isinstance(loop.backend, CountsBus) else None,
+        channel_warnings=loop.levels.summary())
 
 
 def _end_sinks(sinks: list[Sink], result: RunResult) -> RunResult:

@@ -29,6 +29,8 @@ from rig.loop.channels import CHANNELS, Channel
 from rig.loop.limits import Limits
 from rig.loop.ring import RingReader
 from rig.loop.timing import SINK_PRIORITY, LatenessSummary, ThreadSetup, other_cpus, realtime_thread
+from sim.schema.channels import DEFAULT_TABLE
+from sim.schema.channels import Channel as TableChannel
 
 if TYPE_CHECKING:
     from rig.loop.timing import Pacer, VirtualPacer
@@ -49,6 +51,9 @@ class StartRecord:
     limits: Limits
     ramp_s: float
     channels: tuple[Channel, ...] = CHANNELS
+    """The columns of the rows, in order: `CHANNELS`, then the table's `ch_<name>` ones."""
+    table: tuple[TableChannel, ...] = DEFAULT_TABLE
+    """The channel table (`sim.schema.channels`) the run measures."""
 
 
 class Cause(enum.Enum):
@@ -83,6 +88,7 @@ class RunResult:
     control_quality_db: tuple[float, float] | None = None
     sink_errors: dict[str, str] = field(default_factory=dict)  # sink name -> its failure
     bus: BusStats | None = None      # the bus's counts after close (a backend on a bus), else None
+    channel_warnings: str = ""       # channels past their warning level: cycles and peak
 
     @property
     def end_status(self) -> str:

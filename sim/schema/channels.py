@@ -133,7 +133,8 @@ class Channel(StrictModel):
 
 def validate_table(channels: Sequence[Channel]) -> list[tuple[tuple[str | int, ...], str, object]]:
     """The table's own problems as (key path, message, value): duplicate names, not exactly one
-    reference force channel, two channels on one built-in input."""
+    reference force channel, a reference not on the load cell (or the load cell not the
+    reference), two channels on one built-in input."""
     problems: list[tuple[tuple[str | int, ...], str, object]] = []
     seen: dict[str, int] = {}
     for i, c in enumerate(channels):
@@ -147,6 +148,10 @@ def validate_table(channels: Sequence[Channel]) -> list[tuple[tuple[str | int, .
         problems.append((where, f"expected exactly one reference force channel "
                                 f"(reference: true), got {len(references)}",
                          [channels[i].name for i in references] or None))
+    for i, c in enumerate(channels):
+        if c.reference != (c.input == "load_cell"):
+            problems.append(((i, "input"), "expected the reference force on the load cell and "
+                             "the load cell on the reference force", c.input))
     for built_in in ("load_cell", "encoder"):
         users = [i for i, c in enumerate(channels) if c.input == built_in]
         for i in users[1:]:

@@ -16,6 +16,7 @@ campaign, plant, model and bus files) is read here (`read_text`, `load_model`).
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -23,7 +24,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 __all__ = ["MAX_BYTES", "MAX_DEPTH", "MAX_VALUES", "ConfigError", "KeyProblems", "StrictModel",
-           "load_model", "parse_data", "parse_model", "read_text"]
+           "load_model", "located", "parse_data", "parse_model", "read_text"]
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -251,6 +252,16 @@ def parse_model(text: str, model: type[M], source: str = "<string>") -> M:
     if problems:
         raise ConfigError(source, problems)
     return result
+
+
+def located(text: str, source: str,
+            problems: Sequence[tuple[tuple[str | int, ...], str, object]]) -> ConfigError:
+    """The `ConfigError` of problems found after parsing (against another file, say), each as
+    (key path, message, value), located on the lines of `text` as `parse_model` locates its
+    own."""
+    _, builder = _parse(text, source)
+    return ConfigError(source, [f"{source}:{_line_of(key, builder.lines)}: {_dotted(key)}: "
+                                f"{message} (got {value!r})" for key, message, value in problems])
 
 
 def _is_union_tag(part: str | int) -> bool:

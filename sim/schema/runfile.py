@@ -74,6 +74,7 @@ STOP_FIELDS: dict[str, tuple[str, object]] = {
     "loop_cpu": ("i8", -1),
     "loop_thread_notes": ("S512", ""),
     "sink_errors": ("S1024", ""),
+    "channel_warnings": ("S1024", ""),  # channels past their warning level (version 2)
     **{f"bus_{name}": ("i8", -1) for name in BUS_COUNTS},  # -1: a backend without a bus
 }
 """The stop record: attribute -> (HDF5 dtype, placeholder), created before SWMR writing starts

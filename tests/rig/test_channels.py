@@ -1,0 +1,206 @@
+"""The channel table on the acquisition side: validated against the plant with FILE:LINE errors,
+measured by the simulated rig where it says, recorded whole in every run file, its levels acted
+on by the loop, its calibrations checked (`sim.schema.channels`, `rig.backends.sim_sensors`,
+`rig.loop.channel_levels`)."""
+
+from __future__ import annotations
+
+import datetime
+import json
+import re
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from rig.backends.sim import SimBackend
+from rig.campaign import Selection, run_campaign
+from rig.cli.app import app
+from rig.cli.common import EXIT_INPUT
+from rig.config import load_campaign
+from sim.plant_config import load_plant
+from sim.schema.channels import Channel, table_from_json
+from sim.schema.configfile import ConfigError
+
+ROOT = Path(__file__).resolve().parents[2]
+PANTOGRAPH = ROOT / "configs/plant/pantograph.yaml"
+
+FORCE = ("  - {name: force, quantity: force, unit: N, node: pan-head, input: load_cell, "
+         "reference: true,\n     sensor: {make: HBM, model: U9C, serial: '201934'},\n"
+         "     sensitivity: {value: 1.0, unit: mV/V},\n"
+         "     calibration: {date: 2026-03-02, due: 2099-03-02}}\n")
+TIP = ("  - {name: tip, quantity: acceleration, unit: m/s^2, node: bar-vertical, input: model,\n"
+       "     sensor: {make: PCB, model: 352C33, serial: LW260119}, noise: 0.002,\n"
+       "     sensitivity: {value: 10.2, unit: mV/(m/s^2)}}\n")
+
+
+def channels_campaign(sim_campaign, rows: str, name: str = "chan", **kw) -> Path:
+    """The campaign of the `sim_campaign` fixture (tests/rig/conftest.py) with `rows` as its
+    channel table."""
+    path = sim_campaign(name, seed=3, duration_s=kw.pop("duration_s", 6), **kw)
+    path.write_text(path.read_text() + "channels:\n" + rows)
+    return path
+
+
+@pytest.mark.parametrize("rows, key, message", [
+    (FORCE + FORCE.replace("reference: true", "reference: false"), "channels[1].name",
+     "duplicate channel name"),
+    (TIP, "channels", "expected exactly one reference force channel"),
+    (FORCE + FORCE.replace("name: force", "name: f2"), "channels[1].reference",
+     "expected exactly one reference force channel"),
+    (FORCE + TIP.replace("bar-vertical", "roof"), "channels[1].node",
+     "expected a node of the plant 'pantograph'"),
+    (FORCE + TIP.replace("unit: m/s^2", "unit: mm"), "channels[1].unit",
+     "expected a unit of acceleration"),
+    (FORCE + TIP.replace("value: 10.2", "value: 0"), "channels[1].sensitivity.value",
+     "greater than 0"),
+    (FORCE + TIP.replace(", unit: mV/(m/s^2)", ""), "channels[1].sensitivity.unit",
+     "Field required"),
+    (FORCE + TIP.replace("noise: 0.002", "warning: 5, abort: 2"), "channels[1].abort",
+     "expected an abort level >= the warning level 5 m/s^2"),
+    (FORCE + TIP.replace("input: model", "input: encoder"), "channels[1].node",
+     "the encoder is at the driven mass 'pan-head'"),
+])
+def test_a_bad_table_is_refused_naming_file_line_and_key(sim_campaign, rows: str, key: str,
+                                                         message: str) -> None:
+    path = channels_campaign(sim_campaign, rows)
+    with pytest.raises(ConfigError) as info:
+        load_campaign(path)
+    text = "\n".join(info.value.problems)
+    found = re.search(rf"{re.escape(str(path))}:(\d+): {re.escape(key)}: [^\n]*"
+                      rf"{re.escape(message)}", text)
+    assert found, text
+    assert int(found.group(1)) > 1  # the line of the channel, not the file's first
+
+
+def _backend(channels: list[Channel], scenario: str = "bolt-removed") -> SimBackend:
+    backend = SimBackend(load_plant(PANTOGRAPH), scenario, seed=5, channels=channels)
+    backend.open()
+    return backend
+
+
+def test_model_sensors_read_the_plants_state_at_their_node() -> None:
+    """Noise-free displacement, velocity and acceleration at the bar's tip equal the plant's own
+    state (the acceleration: the velocity's change over the cycle / the cycle), and the tip's
+    displacement differs from the pan head's once the bolt is out."""
+    kinds = ("displacement", "velocity", "acceleration")
+    units = {"displacement": "m", "velocity": "m/s", "acceleration": "m/s^2"}
+    table = [Channel(name="force", quantity="force", unit="N", node="pan-head",
+                     input="load_cell", reference=True)]
+    table += [Channel(name=k, quantity=k, unit=units[k], node="bar-vertical") for k in kinds]
+    backend = _backend(table)
+    plant = backend.plant
+    tip = plant.labels.index("bar-vertical")
+    rng = np.random.default_rng(0)
+    v_before = plant.state_of(tip)[1]
+    for _ in range(2000):
+        sample = backend.exchange(float(rng.normal(0, 1.0)))
+        x, v = plant.state_of(tip)
+        assert sample.responses == pytest.approx([x, v, (v - v_before) / plant.cycle_s],
+                                                 rel=1e-12, abs=1e-15)
+        v_before = v
+    head = plant.state_of(plant.labels.index("pan-head"))[0]
+    assert abs(sample.responses[0] - head) > 1e-6
+
+
+def test_a_member_bolted_in_this_scenario_moves_with_its_mass() -> None:
+    table = [Channel(name="force", quantity="force", unit="N", node="pan-head",
+                     input="load_cell", reference=True),
+             Channel(name="tip", quantity="displacement", unit="m", node="bar-vertical")]
+    backend = _backend(table, "safe")
+    for _ in range(500):
+        sample = backend.exchange(1.0)
+    head = backend.plant.state_of(backend.plant.labels.index("pan-head"))[0]
+    assert sample.responses == [head] and "bar-vertical" not in backend.plant.labels
+
+
+def test_noise_and_resolution_are_the_sensors_in_its_unit() -> None:
+    """At rest (0 V): the reading is the noise alone, RMS as given (mm/s), on the grid of the
+    resolution."""
+    table = [Channel(name="force", quantity="force", unit="N", node="pan-head",
+                     input="load_cell", reference=True),
+             Channel(name="v", quantity="velocity", unit="mm/s", node="frame", noise=0.5,
+                     resolution=0.01)]
+    backend = _backend(table, "safe")
+    values = np.array([backend.exchange(0.0).responses[0] for _ in range(20000)])
+    assert np.std(values) == pytest.approx(0.5e-3, rel=0.03)
+    steps = values / 1e-5
+    assert np.allclose(steps, np.round(steps), atol=1e-6)
+
+
+def _run(sim_campaign, tmp_path: Path, rows: str, **kw) -> tuple[list, Path]:
+    campaign = load_campaign(channels_campaign(sim_campaign, rows, **kw))
+    summaries = run_campaign(campaign, out=tmp_path / "out", selection=Selection(), resume=False,
+                             realtime=False, confirm=lambda _: True, report=lambda _: None,
+                             workers=1)
+    return summaries, tmp_path / "out/runs/bolt-removed/L1-5N/rep01.h5"
+
+
+def test_the_run_file_holds_the_table_and_a_column_per_channel(sim_campaign,
+                                                              tmp_path: Path) -> None:
+    summaries, path = _run(sim_campaign, tmp_path, FORCE + TIP,
+                           scenarios=("safe", "bolt-removed"))
+    assert [s.status for s in summaries] == ["complete"] * 2
+    with h5py.File(path, "r") as f:
+        assert f.attrs["format_version"] == 2
+        table = table_from_json(f["start/channels"][()].decode())
+        rows = json.loads(f["start/channels"][()].decode())
+        columns = list(f["samples"].attrs["columns"])
+        units = list(f["samples"].attrs["units"])
+        tip = f["samples"][:, columns.index("ch_tip")]
+    assert [c.name for c in table] == ["force", "tip"]
+    assert table[0].sensor.serial == "201934" and table[0].sensitivity.unit == "mV/V"
+    assert table[0].calibration.due == datetime.date(2099, 3, 2)
+    assert table[1].sensor.serial == "LW260119" and table[1].sensitivity.value == 10.2
+    assert [r["column"] for r in rows] == ["force_n", "ch_tip"] and rows[1]["si_unit"] == "m/s^2"
+    assert units[columns.index("ch_tip")] == "m/s^2" and np.all(np.isfinite(tip))
+    assert np.std(tip) > 0.002  # the bar's own motion, not the noise alone
+
+
+def test_a_channels_abort_level_ends_the_run_naming_it_and_a_warning_is_recorded(
+        sim_campaign, tmp_path: Path) -> None:
+    rows = FORCE.replace("}}\n", "}, warning: 2.0}\n") + TIP.replace(
+        "noise: 0.002", "noise: 0.002, warning: 0.05, abort: 0.5")
+    summaries, path = _run(sim_campaign, tmp_path, rows, scenarios=("safe", "bolt-removed"),
+                           duration_s=20)
+    (loose,) = [s for s in summaries if s.run_id.startswith("bolt-removed")]
+    assert loose.status.startswith("aborted: channel tip abort level: |tip| = ")
+    assert "m/s^2 > abort = 0.5 m/s^2" in loose.status
+    with h5py.File(path, "r") as f:
+        stop = dict(f["stop"].attrs)
+        drive = f["samples"][:, list(f["samples"].attrs["columns"]).index("drive_v")]
+    assert stop["cause"] == b"limit" and drive[-1] == pytest.approx(0.0, abs=1e-12)
+    warnings = stop["channel_warnings"].decode()
+    assert re.search(r"force: \d+ cycle\(s\) over the warning level 2 N \(peak [\d.]+ N\)",
+                     warnings), warnings
+    assert "tip: " in warnings
+
+
+def test_a_calibration_past_due_warns_and_strict_refuses(sim_campaign, tmp_path: Path) -> None:
+    path = channels_campaign(sim_campaign, FORCE.replace("due: 2099-03-02", "due: 2026-04-01"),
+                             name="late")
+    runner = CliRunner()
+    strict = runner.invoke(app, ["acquire", str(path), "--yes", "--no-view", "--strict",
+                                 "--out", str(tmp_path / "strict")])
+    assert strict.exit_code == EXIT_INPUT, strict.output
+    assert re.search(rf"{re.escape(str(path))}:\d+: channels\[0\]\.calibration\.due: channel "
+                     r"'force' \(HBM U9C #201934\) was due for calibration \d+ day\(s\) ago "
+                     r"\(got '2026-04-01'\) \(--strict\)", strict.stderr), strict.stderr
+    assert not (tmp_path / "strict").exists()
+    warned = runner.invoke(app, ["acquire", str(path), "--yes", "--no-view", "--out",
+                                 str(tmp_path / "warned")])
+    assert warned.exit_code == 0, warned.output
+    assert "warning: " in warned.stderr and "was due for calibration" in warned.stderr
+
+
+def test_a_campaign_without_a_table_records_the_default_one(sim_campaign,
+                                                            tmp_path: Path) -> None:
+    campaign = load_campaign(sim_campaign("plain", seed=1, duration_s=4))
+    run_campaign(campaign, out=tmp_path / "out", selection=Selection(), resume=False,
+                 realtime=False, confirm=lambda _: True, report=lambda _: None, workers=1)
+    with h5py.File(tmp_path / "out/runs/safe/L1-5N/rep01.h5", "r") as f:
+        table = table_from_json(f["start/channels"][()].decode())
+    assert [(c.name, c.input, c.node) for c in table] == [
+        ("force", "load_cell", "pan-head"), ("displacement", "encoder", "pan-head")]
