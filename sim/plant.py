@@ -483,9 +483,18 @@ class Plant:
         return self._a[1][v:v + self._asm.n_dof].copy()
 
     def state_of(self, dof: int) -> tuple[float, float]:
-        """True displacement (m) and velocity (m/s) of DOF `dof` (see `labels`), no copy."""
+        """True displacement (m) and velocity (m/s) of DOF `dof` (see `labels`)."""
         z, asm = self._a[1], self._asm
         return float(z[asm.pos(dof)]), float(z[asm.vel(dof)])
+
+    def state_index(self, dof: int) -> tuple[int, int]:
+        """Where DOF `dof`'s displacement and velocity sit in `state` (fixed for the plant)."""
+        return self._asm.pos(dof), self._asm.vel(dof)
+
+    @property
+    def state(self) -> NDArray[np.float64]:
+        """The current state vector (no copy: read it before the next `step`, never write)."""
+        return self._a[1]
 
     @property
     def contacts(self) -> tuple[tuple[str, ...], ...]:

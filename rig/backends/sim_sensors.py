@@ -41,7 +41,8 @@ class ModelSensors:
         chosen = model_channels(channels)
         self._plant = plant
         self._dt = plant.cycle_s
-        self._dof = [_dof_of(c.node, plant, config) for c in chosen]
+        dofs = [_dof_of(c.node, plant, config) for c in chosen]
+        self._index = [plant.state_index(d) for d in dofs]
         self._kind = [c.quantity for c in chosen]
         self._step = [c.resolution * c.scale for c in chosen]
         self._noise = [c.noise * c.scale for c in chosen]
@@ -49,7 +50,7 @@ class ModelSensors:
                      for j in range(len(chosen))]
         self._draws = [np.zeros(_BLOCK) for _ in chosen]
         self._next = _BLOCK
-        self._velocity = [plant.state_of(d)[1] for d in self._dof]
+        self._velocity = [plant.state_of(d)[1] for d in dofs]
         self.values = [0.0] * len(chosen)
 
     def read(self) -> list[float]:
@@ -58,9 +59,9 @@ class ModelSensors:
             for rng, draws in zip(self._rng, self._draws, strict=True):
                 draws[:] = rng.standard_normal(_BLOCK)
             self._next = 0
-        i, values, state = self._next, self.values, self._plant.state_of
-        for j, dof in enumerate(self._dof):
-            x, v = state(dof)
+        i, values, z = self._next, self.values, self._plant.state
+        for j, (at_x, at_v) in enumerate(self._index):
+            x, v = float(z[at_x]), float(z[at_v])
             kind = self._kind[j]
             if kind == "displacement":
                 value = x
