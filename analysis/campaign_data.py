@@ -10,20 +10,24 @@ runs set aside before a rerun) is one run, grouped by its own metadata (`scenari
 resolved configuration (`analysis`, `reference`, `chirp`). Runs are read one at a time, each in a
 worker process when `workers > 1` or on a cluster's worker (`sim.schema.executor`, by absolute
 path), and reduced there to the run's FRF over the excited band: a campaign's samples are never
-held at once.
+held at once. Each response channel of the run's channel table (`analysis.responses`; all of
+them, or those `RunSettings.responses` names) gets its own FRF against the force, `estimates`
+by channel name; `estimate` is the primary response's (the driven point's displacement).
 
 A run is left out, with its reason, when its file is unreadable (corrupt, truncated, not a run
-file), it lacks scenario or level metadata, it is incomplete or aborted, its force or displacement
-has NaN/inf samples, its control error (the stop record's `control_max_deviation_db`) is beyond
-`max_control_error_db`, the FRF cannot be estimated (too short), or its mean coherence over the
-analysis band is below `min_coherence`. Checks across runs (sample rates, bands): `analysis.study`.
+file), it lacks scenario or level metadata, it is incomplete or aborted, it has none of the
+response channels asked for, its force or a response column is missing or has NaN/inf samples,
+its control error (the stop record's `control_max_deviation_db`) is beyond
+`max_control_error_db`, an FRF cannot be estimated (too short), or a response's mean coherence
+over the analysis band is below `min_coherence`. Checks across runs (sample rates, bands, the
+responses): `analysis.study`.
 """
 
 from __future__ import annotations
 
 import math
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -40,7 +44,9 @@ from analysis.defaults import (
     DEFAULT_WINDOW,
 )
 from analysis.frf import Estimator, FrfError, FrfEstimate, frf_with_coherence, whole_record_frf
+from analysis.responses import primary, select
 from analysis.run_config import RunConfig, run_config
+from sim.schema.channels import DEFAULT_TABLE, Channel, column
 from sim.schema.executor import Executor, LocalExecutor, Progress
 from sim.schema.runfile import run_files
 
@@ -76,6 +82,8 @@ class RunSettings:
     min_coherence: float = DEFAULT_MIN_COHERENCE
     campaign_identity: str | None = None
     include_foreign: bool = False
+    responses: tuple[str, ...] | None = None
+    """The response channels to analyse, by name (None: every response of each run's table)."""
 
     def __post_init__(self) -> None:
         for name in ("band_hz", "frf_band_hz"):
@@ -99,7 +107,10 @@ class RunRecord:
 
     fs_hz (Hz); band_hz: the analysis band used (Hz); control_*_db: the stop record's force-level
     deviation (dB, NaN when unknown); lateness_*_s (s); bad_cycles: lost frames / WKC errors;
-    rows_lost: rows dropped by the ring or not written; mean_coherence over band_hz (1);
+    rows_lost: rows dropped by the ring or not written; mean_coherence over band_hz (1) of the
+    primary response, coherences: of each response; channels: the run's channel table,
+    responses: the response channels analysed; estimates and record_estimates: their Welch and
+    whole-record FRFs by channel name (in the channel's SI unit per N);
     campaign_identity: the metadata's ("" unknown: a file written before it was recorded);
     note: something the report says of a run that is used (e.g. of another campaign, included).
     """
@@ -127,17 +138,36 @@ class RunRecord:
     bad_cycles: int = -1
     rows_lost: int = -1
     mean_coherence: float = math.nan
+    coherences: Mapping[str, float] = field(default_factory=dict)
     software: Mapping[str, str] = field(default_factory=dict)
     config_yaml: str = ""
-    estimate: FrfEstimate | None = None
-    record_estimate: FrfEstimate | None = None
-    """The whole-record FRF (`analysis.frf.whole_record_frf`) on the same band, for modal fits."""
+    channels: tuple[Channel, ...] = DEFAULT_TABLE
+    responses: tuple[Channel, ...] = ()
+    estimates: Mapping[str, FrfEstimate] = field(default_factory=dict)
+    record_estimates: Mapping[str, FrfEstimate] = field(default_factory=dict)
+    """The whole-record FRFs (`analysis.frf.whole_record_frf`) on the same band, for modal fits."""
     note: str | None = None
+
+    @property
+    def primary(self) -> str | None:
+        """The name of the primary response analysed (`analysis.responses.primary`)."""
+        found = primary(self.responses)
+        return None if found is None else found.name
+
+    @property
+    def estimate(self) -> FrfEstimate | None:
+        """The primary response's Welch FRF (None when left out)."""
+        return self.estimates.get(self.primary or "")
+
+    @property
+    def record_estimate(self) -> FrfEstimate | None:
+        """The primary response's whole-record FRF (None when left out)."""
+        return self.record_estimates.get(self.primary or "")
 
     @property
     def used(self) -> bool:
         """True when the run has an FRF and no reason to leave it out."""
-        return self.reason is None and self.estimate is not None
+        return self.reason is None and bool(self.estimates)
 
     @property
     def label(self) -> str:
@@ -146,7 +176,7 @@ class RunRecord:
 
     def leave_out(self, reason: str) -> RunRecord:
         """The same record marked as left out for `reason` (its FRF dropped)."""
-        return replace(self, reason=reason, estimate=None, record_estimate=None)
+        return replace(self, reason=reason, estimates={}, record_estimates={})
 
 
 @dataclass(frozen=True)
@@ -242,7 +272,8 @@ def _read_record(path: Path, shown: Path, settings: RunSettings) -> RunRecord:
         rows_lost=_count(stop.get("rows_dropped", 0)) + _count(stop.get("rows_not_recorded", 0)),
         software={k.removeprefix("software_"): str(v) for k, v in run.start.items()
                   if k.startswith("software_")},
-        config_yaml=run.config_yaml)
+        config_yaml=run.config_yaml, channels=run.channels,
+        responses=tuple(select(run.channels, settings.responses)))
     foreign = _foreign(record, settings.campaign_identity)
     if foreign is not None and not settings.include_foreign:
         return record.leave_out(f"{foreign} (--include-foreign uses it)")
@@ -285,39 +316,57 @@ def _header_problem(record: RunRecord, settings: RunSettings) -> str | None:
 
 def _with_frf(record: RunRecord, run: Any, config: RunConfig,
               settings: RunSettings) -> RunRecord:
-    """The run's FRF over the FRF band, or the record left out with the reason."""
+    """The FRF of each response over the FRF band, or the record left out with the reason."""
+    if not record.responses:
+        return record.leave_out(_no_response(record.channels, settings.responses))
     end = _count(run.stop.get("ramp_start_cycle", -1))
     rows = slice(0, end if end > 0 else None)  # the chirp, without the ramp-down to 0 V
+    names = ["force_n", *(column(c) for c in record.responses)]
     try:
-        force, displacement = run.column("force_n")[rows], run.column("displacement_m")[rows]
+        columns = [run.column(name)[rows] for name in names]
     except RunFileError as exc:
         return record.leave_out(f"unreadable run file: {exc}")
-    for name, values in (("force_n", force), ("displacement_m", displacement)):
+    for name, values in zip(names, columns, strict=True):
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:
             return record.leave_out(f"NaNs: {bad.size} non-finite samples in {name} "
                                     f"(rows {bad[0]}-{bad[-1]})")
     resolution = settings.resolution_hz or config.resolution_hz or DEFAULT_RESOLUTION_HZ
     frf_band = settings.frf_band_hz or _excited_band(config, resolution, record.fs_hz)
-    try:
-        estimate = frf_with_coherence(force, displacement, record.fs_hz, window=settings.window,
-                                      estimator=settings.estimator, band_hz=frf_band,
-                                      resolution_hz=resolution)
-        whole = whole_record_frf(force, displacement, record.fs_hz,
-                                 estimator=settings.estimator, band_hz=frf_band)
-    except FrfError as exc:
-        return record.leave_out(f"no FRF: {exc}")
+    estimates, records, coherences = {}, {}, {}
     lo, hi = record.band_hz
-    in_band = (estimate.f_hz >= lo) & (estimate.f_hz <= hi)
-    if not np.any(in_band):
-        return record.leave_out(f"band_hz: expected bins within {record.band_hz} Hz, the FRF "
-                                f"covers {estimate.f_hz[0]:g}-{estimate.f_hz[-1]:g} Hz")
-    coherence = float(np.mean(estimate.coherence[in_band]))
-    record = replace(record, mean_coherence=coherence, estimate=estimate, record_estimate=whole)
-    if coherence < settings.min_coherence:
-        return record.leave_out(f"low coherence: mean {coherence:.3f} over {lo:g}-{hi:g} Hz "
-                                f"< min_coherence = {settings.min_coherence:g}")
+    for channel, response in zip(record.responses, columns[1:], strict=True):
+        try:
+            estimate = frf_with_coherence(columns[0], response, record.fs_hz,
+                                          window=settings.window, estimator=settings.estimator,
+                                          band_hz=frf_band, resolution_hz=resolution)
+            records[channel.name] = whole_record_frf(columns[0], response, record.fs_hz,
+                                                     estimator=settings.estimator,
+                                                     band_hz=frf_band)
+        except FrfError as exc:
+            return record.leave_out(f"no FRF: {exc}")
+        in_band = (estimate.f_hz >= lo) & (estimate.f_hz <= hi)
+        if not np.any(in_band):
+            return record.leave_out(f"band_hz: expected bins within {record.band_hz} Hz, the "
+                                    f"FRF covers {estimate.f_hz[0]:g}-{estimate.f_hz[-1]:g} Hz")
+        estimates[channel.name] = estimate
+        coherences[channel.name] = float(np.mean(estimate.coherence[in_band]))
+    record = replace(record, mean_coherence=coherences[record.primary or ""],
+                     coherences=coherences, estimates=estimates, record_estimates=records)
+    low = [(name, value) for name, value in coherences.items() if value < settings.min_coherence]
+    if low:
+        which = "" if list(coherences) == [record.primary] else f" of {low[0][0]!r}"
+        return record.leave_out(f"low coherence{which}: mean {low[0][1]:.3f} over "
+                                f"{lo:g}-{hi:g} Hz < min_coherence = {settings.min_coherence:g}")
     return record
+
+
+def _no_response(channels: Sequence[Channel], names: Sequence[str] | None) -> str:
+    """Why a run has no response to analyse."""
+    table = [c.name for c in channels if not c.reference]
+    if names is None:
+        return "no response channel in the run's channel table (only the reference force)"
+    return f"none of the response channels {list(names)} in the run's table (it has {table})"
 
 
 def _excited_band(config: RunConfig, resolution: float, fs_hz: float) -> tuple[float, float]:

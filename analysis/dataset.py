@@ -6,6 +6,12 @@ importing `rig`.
     run.column("force_n")     # N, one value per cycle
     run.unit("force_n")       # "N"
     run.start["cycle_s"], run.stop["lateness_p99_s"], run.metadata["scenario"], run.config_yaml
+    run.channels              # the channel table (`sim.schema.channels`): reference and responses
+
+The channel table is `/start/channels` (format version 2); a file without one (version 1, or a
+version-2 file of a recorder that predates the table) has `DEFAULT_TABLE`: the load cell's force
+and the encoder's displacement. A table that is not one (bad JSON, a bad channel, not exactly one
+reference) is a `RunFileError` naming the file and `start/channels`.
 
 A run whose stop record still says `running` is *incomplete*: its writer was killed (or is still
 writing); its rows are the ones flushed, which the recorder does about twice a second. Files are
@@ -25,7 +31,9 @@ from typing import Any, Literal
 import h5py
 import numpy as np
 
+from sim.schema.channels import DEFAULT_TABLE, Channel, table_from_json, validate_table
 from sim.schema.runfile import (
+    CHANNELS,
     CONFIG_YAML,
     FORMAT,
     METADATA,
@@ -62,6 +70,7 @@ class Run:
     stop: Mapping[str, Any]      # empty for an incomplete run
     metadata: Mapping[str, Any]
     config_yaml: str
+    channels: tuple[Channel, ...] = DEFAULT_TABLE
 
     @property
     def end_status(self) -> str:
@@ -196,6 +205,7 @@ def read_run(path: str | Path) -> Run:
             config = f[CONFIG_YAML][()]
         except KeyError as exc:
             raise RunFileError(f"{path}: missing object: {exc}") from None
+        channels = _channels(f, path)
         version = int(_plain(f.attrs["format_version"]))
     status, reason = _status(stop)
     columns = tuple(sattrs["columns"])
@@ -208,4 +218,28 @@ def read_run(path: str | Path) -> Run:
     return Run(path=path, format_version=version, status=status, reason=reason, columns=columns,
                units=tuple(sattrs["units"]), descriptions=tuple(sattrs["descriptions"]),
                samples=samples, start=start, stop=stop if status != "incomplete" else {},
-               metadata=metadata, config_yaml=config_yaml)
+               metadata=metadata, config_yaml=config_yaml, channels=channels)
+
+
+def _channels(f: h5py.File, path: Path) -> tuple[Channel, ...]:
+    """The file's channel table (`DEFAULT_TABLE` without one), `RunFileError` naming the key."""
+    if CHANNELS not in f:
+        return DEFAULT_TABLE
+    text = _plain(f[CHANNELS][()])
+    if not isinstance(text, str):
+        raise RunFileError(f"{path}: {CHANNELS}: expected JSON text, got "
+                           f"{type(text).__name__}")
+    try:
+        table = table_from_json(text)
+    except ValueError as exc:  # bad JSON, or a channel that is not one (pydantic's errors too)
+        raise RunFileError(f"{path}: {CHANNELS}: {_first_line(exc)}") from None
+    problems = validate_table(table)
+    if problems:
+        where, message, value = problems[0]
+        key = "".join(f"[{k}]" if isinstance(k, int) else f".{k}" for k in where)
+        raise RunFileError(f"{path}: {CHANNELS}{key}: {message}, got {value!r}")
+    return table
+
+
+def _first_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__

@@ -76,8 +76,8 @@ def test_a_run_still_marked_running_is_incomplete(tmp_path: Path) -> None:
 @pytest.mark.parametrize(("kwargs", "match"), [
     ({"fmt": None}, r"format: expected 'rig.run', got None"),
     ({"fmt": "other"}, r"format: expected 'rig.run', got 'other'"),
-    ({"version": 2}, r"format_version: expected one of \[1\], got 2"),
-    ({"version": None}, r"format_version: expected one of \[1\], got None"),
+    ({"version": 3}, r"format_version: expected one of \[1, 2\], got 3"),
+    ({"version": None}, r"format_version: expected one of \[1, 2\], got None"),
     ({"samples": False}, r"missing object: .*samples"),
 ])
 def test_bad_run_files_are_refused(tmp_path: Path, kwargs: dict, match: str) -> None:
