@@ -28,7 +28,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -54,6 +54,16 @@ __all__ = [
 SpreadKind = Literal["magnitude", "db", "complex"]
 SigmaMode = Literal["per_frequency", "band"]
 SPREAD_KINDS: tuple[str, ...] = ("magnitude", "db", "complex")
+
+
+class Verdict(Protocol):
+    """What the confusion table counts: a scenario and whether damage was detected."""
+
+    @property
+    def scenario(self) -> str: ...
+
+    @property
+    def detected(self) -> bool: ...
 
 
 class DamageError(ValueError):
@@ -99,7 +109,8 @@ class Detection:
     level_n: force amplitude Q0 (N); beta: friction force / Q0 (1), None when unknown; error: eps
     of Eq. (28) (1); threshold: z (1); detected: error > threshold; repetitions and
     reference_repetitions: runs used on each side; error_eq27: the band mean of |X_S - X_D|
-    of Eq. (27), in the units of the difference (m/N or dB).
+    of Eq. (27), in the units of the difference (the response's FRF unit, e.g. m/N, or dB);
+    response: the response channel whose FRFs were compared.
     """
 
     scenario: str
@@ -111,6 +122,7 @@ class Detection:
     repetitions: int
     reference_repetitions: int
     error_eq27: float
+    response: str = "displacement"
 
 
 def combine_repetitions(estimates: Mapping[str, FrfEstimate], *, spread: SpreadKind = "magnitude",
@@ -177,10 +189,11 @@ def detect(safe: LevelFrf, damaged: LevelFrf, *, scenario: str, level_n: float,
            friction_force_n: float | None = None,
            band_hz: tuple[float, float] = DEFAULT_BAND_HZ, difference: SpreadKind | None = None,
            sigma: SigmaMode = "per_frequency",
-           confidence: float = DEFAULT_CONFIDENCE) -> Detection:
+           confidence: float = DEFAULT_CONFIDENCE, response: str = "displacement") -> Detection:
     """The z-test of `damaged` against the reference `safe` at force level `level_n` (N).
 
-    friction_force_n: the joint friction force (N), for beta = friction_force_n / level_n.
+    friction_force_n: the joint friction force (N), for beta = friction_force_n / level_n;
+    response: the name of the channel whose FRFs these are (kept in the `Detection`).
     """
     _require(np.isfinite(level_n) and level_n > 0, "level_n", "a force amplitude > 0 N", level_n)
     beta = None
@@ -194,7 +207,7 @@ def detect(safe: LevelFrf, damaged: LevelFrf, *, scenario: str, level_n: float,
     return Detection(scenario=scenario, level_n=float(level_n), beta=beta, error=eps,
                      threshold=z, detected=bool(eps > z), repetitions=damaged.n_used,
                      reference_repetitions=safe.n_used,
-                     error_eq27=_mean_over(safe.f_hz, gap, lo, hi))
+                     error_eq27=_mean_over(safe.f_hz, gap, lo, hi), response=response)
 
 
 def false_alarm_split(safe_estimates: Mapping[str, FrfEstimate], *, level_n: float,
@@ -204,12 +217,14 @@ def false_alarm_split(safe_estimates: Mapping[str, FrfEstimate], *, level_n: flo
                       friction_force_n: float | None = None,
                       band_hz: tuple[float, float] = DEFAULT_BAND_HZ,
                       sigma: SigmaMode = "per_frequency",
-                      confidence: float = DEFAULT_CONFIDENCE) -> Detection:
+                      confidence: float = DEFAULT_CONFIDENCE,
+                      response: str = "displacement") -> Detection:
     """The z-test of one half of the reference runs against the other: detected = false alarm.
 
     split: "interleaved" (runs 1, 3, 5, ... against 2, 4, 6, ...) or "halves" (the first
     ceil(n / 2) runs against the rest, which also exposes a drift of the rig during the campaign).
-    The first group is the reference. Needs at least 4 repetitions.
+    The first group is the reference (the order of `safe_estimates`: pass them shuffled for a
+    random split). Needs at least 4 repetitions.
     """
     ids = list(safe_estimates)
     _require(len(ids) >= 4, "safe_estimates", "at least 4 repetitions (2 per half)", len(ids))
@@ -222,11 +237,12 @@ def false_alarm_split(safe_estimates: Mapping[str, FrfEstimate], *, level_n: flo
                                             min_coherence=min_coherence) for g in groups)
     return detect(reference, other, scenario=scenario, level_n=level_n,
                   friction_force_n=friction_force_n, band_hz=band_hz, sigma=sigma,
-                  confidence=confidence)
+                  confidence=confidence, response=response)
 
 
-def confusion(detections: Iterable[Detection], truth: Mapping[str, bool]) -> dict[str, object]:
-    """Counts and rates of the decisions against the truth (scenario -> actually damaged).
+def confusion(detections: Iterable[Verdict], truth: Mapping[str, bool]) -> dict[str, object]:
+    """Counts and rates of the decisions against the truth (scenario -> actually damaged): each a
+    `Detection` or an `analysis.decision.Decision` (its scenario and whether it detected).
 
     A `false_alarm_split` detection carries the reference scenario, whose truth is False.
     Rates are None where their denominator is 0.

@@ -121,7 +121,8 @@ class LevelMode:
     (Hz) and damping_sigma (1): the sample std over the repetitions' fits (NaN below 2);
     repetitions: runs whose fit succeeded; fit_band_hz (Hz); peak_hz: the mean |H|'s peak in it
     (Hz); misfit: the mean's relative RMS misfit (1): large where friction makes the FRF no
-    linear mode; frf: the FRF fitted, WHOLE_RECORD or WELCH.
+    linear mode; frf: the FRF fitted, WHOLE_RECORD or WELCH; response: the response channel
+    whose FRF it is (a velocity's or an acceleration's has the same poles as the displacement's).
     """
 
     scenario: str
@@ -137,6 +138,7 @@ class LevelMode:
     peak_hz: float
     misfit: float
     frf: str = WHOLE_RECORD
+    response: str = "displacement"
 
 
 def find_resonances(f_hz: ArrayLike, h: ArrayLike, band_hz: tuple[float, float], *,
@@ -198,7 +200,8 @@ def fit_modes(f_hz: ArrayLike, h: ArrayLike, band_hz: tuple[float, float], *,
 def level_modes(level: LevelFrf, estimates: Sequence[FrfEstimate], *, scenario: str,
                 level_n: float, beta: float | None, band_hz: tuple[float, float],
                 records: Sequence[FrfEstimate] = (), prominence_db: float = PROMINENCE_DB,
-                min_coherence: float = MIN_COHERENCE) -> list[LevelMode]:
+                min_coherence: float = MIN_COHERENCE,
+                response: str = "displacement") -> list[LevelMode]:
     """The modes of one scenario at one level (N) in the analysis band `band_hz` (Hz): the
     resonances of `level.mean` where `level.coherence` >= min_coherence, fitted on the mean of the
     repetitions' whole-record FRFs `records` (all on one grid) and spread over each of them; on
@@ -227,7 +230,7 @@ def level_modes(level: LevelFrf, estimates: Sequence[FrfEstimate], *, scenario: 
             frequency_hz=mean.frequency_hz, damping_ratio=mean.damping_ratio,
             frequency_sigma_hz=_std(frequency), damping_sigma=_std(damping), method=mean.method,
             repetitions=len(runs), fit_band_hz=mean.fit_band_hz, peak_hz=mean.peak_hz,
-            misfit=mean.misfit, frf=kind))
+            misfit=mean.misfit, frf=kind, response=response))
     return rows
 
 

@@ -20,7 +20,7 @@ import json
 import math
 from collections import Counter
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -194,7 +194,8 @@ def compare(plan: Plan, result: StudyResult, identity: str | None = None) -> Pla
                         f"{plan.confidence:g} confidence, analysed over {_band(result.band_hz)} "
                         f"at {result.confidence:g}: the decisions are of different tests")
     predicted = {(d.scenario, d.level_n): d for d in plan.detections}
-    measured = {(d.scenario, d.level_n): d for d in result.detections}
+    measured = {(d.scenario, d.level_n): d for d in result.detections
+                if d.response == result.primary}  # the plan predicts the driven point
     order = list(dict.fromkeys(list(plan.scenarios) + [d.scenario for d in result.detections]))
     keys = sorted(predicted.keys() | measured.keys(), key=lambda k: (order.index(k[0]), k[1]))
     rows = [PlanRow(s, q, predicted.get((s, q)), measured.get((s, q))) for s, q in keys]
@@ -227,6 +228,8 @@ def _detection(path: Path, i: int, raw: object) -> Detection:
         raise PlanFileError(f"{where}: expected an object, got {raw!r}")
     values = {}
     for f in fields(Detection):
+        if f.name not in raw and f.default is not MISSING:
+            continue  # a key newer than the plan (response): its default
         value = raw.get(f.name)
         if f.name in _NUMBERS:
             ok = value is None or _is_number(value)   # null: NaN in the plan

@@ -10,14 +10,25 @@ integrated exactly over each cycle; the inputs returned are F and x at the end o
 Gaussian sensor noise (seeded). Its FRF is x / F = 1 / (k - m w^2 + j c w) (`analytic_frf`) times
 exp(+j w T / 2) to first order in the cycle T: a row's displacement is the end of the cycle over
 which its force was held, half a cycle after the force's midpoint.
+
+Every file is a run file of format version 2 with its channel table in `/start/channels`: by
+default `DEFAULT_TABLE` (the force and the driven point's displacement). A scenario's `responses`
+(`FakeResponse`) add response channels, each at its own node: an SDOF of its own (mass, stiffness,
+damping) driven by the same held force, its displacement, velocity or acceleration at the end of
+each cycle (exactly, the same zero-order hold as the driven point) plus its own Gaussian noise,
+in the column `ch_<name>` (SI). They are computed after the run from its `drive_v` column (the
+force held is gain x drive), so the loop records exactly what it records without them; every
+scenario of a campaign must name the same responses (one channel table), a damaged scenario
+changes the plant of some of them (`analytic_response`: each one's transfer function).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
+import h5py
 import numpy as np
 import yaml
 from numpy.typing import NDArray
@@ -31,9 +42,40 @@ from rig.manifest import CampaignFolder, PlannedRun, plan_runs
 from rig.recorder import Recorder
 from rig.stimulus.control import ControlConfig
 from rig.stimulus.excitation import ChirpConfig, Excitation
-from sim.schema.runfile import RunMetadata
+from sim.schema.channels import DEFAULT_TABLE, Channel, column, table_json
+from sim.schema.runfile import CHANNELS, SAMPLES, RunMetadata
 
-__all__ = ["FakeScenario", "SdofBackend", "analytic_frf", "record_campaign"]
+__all__ = ["FakeResponse", "FakeScenario", "SdofBackend", "analytic_frf", "analytic_response",
+           "channel_table", "record_campaign"]
+
+_DERIVATIVE = {"displacement": 0, "velocity": 1, "acceleration": 2}
+
+
+@dataclass(frozen=True)
+class FakeResponse:
+    """A response channel at `node`: an SDOF of mass (kg), stiffness (N/m) and damping (N s/m)
+    driven by the rig's force, measured as `quantity` (displacement, velocity or acceleration)
+    along `direction`, with Gaussian noise of RMS `noise` in SI (m, m/s, m/s^2)."""
+
+    name: str
+    node: str
+    quantity: str = "displacement"
+    direction: str = "+Z"
+    mass_kg: float = 10.0
+    stiffness_n_per_m: float = 4.0e3
+    damping_n_s_per_m: float = 20.0
+    noise: float = 2e-6
+
+    def scaled(self, stiffness: float = 1.0) -> FakeResponse:
+        """The same channel with its stiffness times `stiffness` (a damage at its node)."""
+        return replace(self, stiffness_n_per_m=stiffness * self.stiffness_n_per_m)
+
+    @property
+    def channel(self) -> Channel:
+        """Its row of the channel table (SI unit, simulated sensor)."""
+        unit = {"displacement": "m", "velocity": "m/s", "acceleration": "m/s^2"}[self.quantity]
+        return Channel(name=self.name, quantity=self.quantity, unit=unit,  # type: ignore[arg-type]
+                       node=self.node, direction=self.direction, input="model", noise=self.noise)
 
 
 @dataclass(frozen=True)
@@ -45,6 +87,7 @@ class FakeScenario:
     stiffness_n_per_m: float = 4.0e3
     damping_n_s_per_m: float = 20.0
     damaged: bool | None = None
+    responses: tuple[FakeResponse, ...] = ()
 
 
 def analytic_frf(scenario: FakeScenario, f_hz: NDArray[np.float64]) -> NDArray[np.complex128]:
@@ -52,6 +95,68 @@ def analytic_frf(scenario: FakeScenario, f_hz: NDArray[np.float64]) -> NDArray[n
     w = 2.0 * np.pi * np.asarray(f_hz, dtype=float)
     return 1.0 / (scenario.stiffness_n_per_m - scenario.mass_kg * w**2
                   + 1j * scenario.damping_n_s_per_m * w)
+
+
+def analytic_response(response: FakeResponse,
+                      f_hz: NDArray[np.float64]) -> NDArray[np.complex128]:
+    """The continuous transfer function of a response channel: (j w)^p / (k - m w^2 + j c w) in
+    its SI unit per N, p = 0, 1, 2 for displacement, velocity, acceleration."""
+    w = 2.0 * np.pi * np.asarray(f_hz, dtype=float)
+    return (1j * w) ** _DERIVATIVE[response.quantity] / (
+        response.stiffness_n_per_m - response.mass_kg * w**2 + 1j * response.damping_n_s_per_m * w)
+
+
+def channel_table(scenarios: Sequence[FakeScenario]) -> tuple[Channel, ...]:
+    """The campaign's channel table: `DEFAULT_TABLE` and the scenarios' responses, which every
+    scenario must name alike (ValueError naming the scenario otherwise)."""
+    names = [tuple(r.channel for r in s.responses) for s in scenarios]
+    for s, table in zip(scenarios, names, strict=True):
+        if table != names[0]:
+            raise ValueError(f"scenarios[{s.name!r}].responses: expected the channels of "
+                             f"{scenarios[0].name!r} ({[c.name for c in names[0]]}), got "
+                             f"{[c.name for c in table]}")
+    return DEFAULT_TABLE + (names[0] if names else ())
+
+
+def _response_values(response: FakeResponse, force_n: NDArray[np.float64], cycle_s: float,
+                     rng: np.random.Generator) -> NDArray[np.float64]:
+    """The channel's values at the end of each cycle under the held `force_n`, plus its noise."""
+    m, k, c = response.mass_kg, response.stiffness_n_per_m, response.damping_n_s_per_m
+    a = np.array([[0.0, 1.0, 0.0], [-k / m, -c / m, 1.0 / m], [0.0, 0.0, 0.0]])
+    phi = expm(a * cycle_s)[:2]  # (x, v) at the cycle's end from (x, v, F) at its start
+    state, out = np.zeros(2), np.empty(len(force_n))
+    p = _DERIVATIVE[response.quantity]
+    for i, force in enumerate(force_n):
+        state = phi[:, :2] @ state + phi[:, 2] * force
+        out[i] = state[p] if p < 2 else (force - c * state[1] - k * state[0]) / m
+    return out + response.noise * rng.standard_normal(len(force_n))
+
+
+def _add_channels(path: Path, scenario: FakeScenario, table: tuple[Channel, ...], seed: int,
+                  gain_n_per_v: float, cycle_s: float) -> None:
+    """Write the channel table into the closed run file and a column per simulated response."""
+    with h5py.File(path, "r+") as f:
+        f.create_dataset(CHANNELS, data=table_json(table), dtype=h5py.string_dtype())
+        if not scenario.responses:
+            return
+        old = f[SAMPLES]
+        attrs = {k: list(old.attrs[k]) for k in ("columns", "units", "descriptions", "dtypes")}
+        samples = old[()]
+        drive = samples[:, attrs["columns"].index("drive_v")]
+        force = gain_n_per_v * np.clip(drive, -10.0, 10.0)
+        extra = [_response_values(r, force, cycle_s, np.random.default_rng([seed, i]))
+                 for i, r in enumerate(scenario.responses)]
+        for r in scenario.responses:
+            attrs["columns"].append(column(r.channel))
+            attrs["units"].append(r.channel.si_unit)
+            attrs["descriptions"].append(f"{r.quantity} at node {r.node} {r.direction} "
+                                         f"(simulated sensor)")
+            attrs["dtypes"].append("float64")
+        del f[SAMPLES]
+        new = f.create_dataset(SAMPLES, data=np.column_stack([samples, *extra]),
+                               maxshape=(None, samples.shape[1] + len(extra)))
+        for key, values in attrs.items():
+            new.attrs[key] = values
 
 
 class SdofBackend:
@@ -136,13 +241,14 @@ def record_campaign(root: str | Path, scenarios: Sequence[FakeScenario],
                             "resolution_hz": 0.5}
     text = campaign_yaml(name, scenarios, levels_n, repetitions, reference, friction_force_n,
                          chirp, analysis)
+    table = channel_table(scenarios)
     folder = CampaignFolder(root, identity or f"{name}:fake", lambda _: True)
     by_name = {s.name: s for s in scenarios}
     results = {}
     plan = plan_runs(list(by_name), levels_n, repetitions)
     for i, run in enumerate(plan):
         results[run.run_id] = _record(folder, run, by_name[run.scenario], i, name, text, chirp,
-                                      cycle_s, friction_force_n, noise)
+                                      cycle_s, friction_force_n, noise, table)
     if manifest:
         folder.write_manifest(plan)
     return results
@@ -150,7 +256,8 @@ def record_campaign(root: str | Path, scenarios: Sequence[FakeScenario],
 
 def _record(folder: CampaignFolder, run: PlannedRun, scenario: FakeScenario, seed: int,
             name: str, text: str, chirp: ChirpConfig, cycle_s: float,
-            friction_force_n: float | None, noise: tuple[float, float]) -> RunResult:
+            friction_force_n: float | None, noise: tuple[float, float],
+            table: tuple[Channel, ...]) -> RunResult:
     path = folder.run_path(run)
     path.parent.mkdir(parents=True, exist_ok=True)
     control = ControlConfig(initial_drive_v_per_n=0.1)
@@ -163,5 +270,7 @@ def _record(folder: CampaignFolder, run: PlannedRun, scenario: FakeScenario, see
         damaged="unknown" if scenario.damaged is None else "true" if scenario.damaged
         else "false", campaign_identity=folder.identity)
     recorder = Recorder(path, config_yaml=text, metadata=metadata.to_attrs())
-    return run_once(backend, Excitation(chirp, control, run.level_n, cycle_s), recorder,
-                    limits=LIMITS, realtime=False, ramp_s=0.05)
+    result = run_once(backend, Excitation(chirp, control, run.level_n, cycle_s), recorder,
+                      limits=LIMITS, realtime=False, ramp_s=0.05)
+    _add_channels(path, scenario, table, seed, backend.gain_n_per_v, cycle_s)
+    return result
