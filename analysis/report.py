@@ -2,7 +2,8 @@
 
 `write_html(result, path, plan, trends)`: one file that opens offline, plotly.js inlined once and
 each figure an interactive plotly div (`analysis.report_figures`; zoom, cursor), each with an id
-(`#error`, `#frf-<scenario>`, `#trend-<n>`, `#coherence`, `#control`). Sections: status and
+(`#error`, `#frf-<scenario>` (the primary response), `#frf-<scenario>-<response>` (each other
+response channel), `#trend-<n>`, `#coherence`, `#control`). Sections: status and
 problems, decisions (table with units, error figure with the labelled threshold), with a plan
 (`analysis.planned`) the predicted beside the measured decisions and their agreement, FRFs per
 scenario (Fig. 15 of the paper: safe against damaged with the +-sigma band, low coherence shaded),
@@ -12,14 +13,22 @@ settings (the friction force used for beta), software versions, the reference ru
 with its paths relative to the campaign folder.
 
 `summary(result)` (what `write_json` writes; NaN becomes null):
+- `responses`: [{name, quantity, node, direction, column, si_unit, frf_unit, primary}], the
+  response channels analysed (the primary: the driven point's displacement);
+- `decisions`: [{scenario, level_n (N), beta, detected, detected_by, channels: [{response, error,
+  threshold, detected}], correction ("sidak" or "none"), confidence, per_channel_confidence,
+  per_channel_threshold}], one per damaged scenario and level across the channels
+  (`analysis.decision`); `false_alarm_decisions` the same of the false-alarm splits;
 - `detections`: [{scenario, level_n (N), beta, error, threshold, detected, repetitions,
-  reference_repetitions, error_eq27}], one per damaged scenario and level;
+  reference_repetitions, error_eq27, response}], one per damaged scenario, level and response
+  channel, each against the per-channel threshold;
 - `frfs`: {scenario: {level ("5" for 5 N): {frequency (Hz), magnitude (|mean|, m/N), phase (rad),
   coherence, spread (std over repetitions, in `spread_kind` units), repetitions, run_ids,
-  left_out}}};
+  left_out, response, unit}}} of the primary response; `frfs_by_response`: {response: the same
+  of that channel, magnitude in its `unit`};
 - `modes`: [{scenario, level_n (N), beta, frequency_hz, damping_ratio, frequency_sigma_hz,
-  damping_sigma, method, repetitions, fit_band_hz, peak_hz, misfit}], one per scenario, level and
-  resonance in the band (`analysis.modes`);
+  damping_sigma, method, repetitions, fit_band_hz, peak_hz, misfit, frf, response}], one per
+  response channel, scenario, level and resonance in the band (`analysis.modes`);
 - `false_alarm_tests`, `confusion` (null unless every scenario's truth is known), `runs` (data
   quality and campaign identity per run), `problems`, `partial`, `notes` (of runs used, e.g. of
   another campaign with --include-foreign: no partial result), `settings`, `software`, `units`;
@@ -48,9 +57,12 @@ from plotly.offline import get_plotlyjs
 
 from analysis import report_figures as figures
 from analysis.damage import Detection, LevelFrf
+from analysis.decision import Decision
 from analysis.planned import PlanComparison, decision_text, number_text
 from analysis.report_cursors import CURSORS_JS
+from analysis.responses import frf_unit
 from analysis.study import StudyResult
+from sim.schema.channels import Channel, column
 from sim.schema.configfile import ConfigError, parse_data
 
 __all__ = ["summary", "write_html", "write_json"]
@@ -67,13 +79,16 @@ def summary(result: StudyResult, plan: PlanComparison | None = None) -> dict[str
         "partial": result.partial,
         "problems": [str(p) for p in result.problems],
         "notes": [str(n) for n in result.notes],
+        "responses": [_response_json(c, result.primary) for c in result.responses],
+        "decisions": [_decision_json(d) for d in result.decisions],
+        "false_alarm_decisions": [_decision_json(d) for d in result.false_alarm_decisions],
         "detections": [asdict(d) for d in result.detections],
         "false_alarm_tests": [asdict(d) for d in result.false_alarm_tests],
         "modes": [asdict(m) for m in result.modes],
         "confusion": result.confusion,
         "truth": result.truth,
-        "frfs": {s: {f"{q:g}": _level_json(level) for q, level in levels.items()}
-                 for s, levels in result.levels.items()},
+        "frfs": _frfs_json(result, result.primary),
+        "frfs_by_response": {c.name: _frfs_json(result, c.name) for c in result.responses},
         "runs": [_run_json(r) for r in result.runs],
         "settings": _settings(result),
         "software": result.software,
@@ -88,12 +103,39 @@ def write_json(result: StudyResult, path: str | Path, plan: PlanComparison | Non
     Path(path).write_text(json.dumps(summary(result, plan), indent=1, allow_nan=False) + "\n")
 
 
-def _level_json(level: LevelFrf) -> dict[str, Any]:
+def _frfs_json(result: StudyResult, response: str | None) -> dict[str, Any]:
+    """{scenario: {level: ...}} of one response channel (empty without it)."""
+    channel = next((c for c in result.responses if c.name == response), None)
+    if channel is None:
+        return {}
+    return {s: {f"{q:g}": _level_json(level, channel) for q, level in levels.items()}
+            for s, levels in result.channel_levels[channel.name].items()}
+
+
+def _level_json(level: LevelFrf, channel: Channel) -> dict[str, Any]:
     return {"frequency": level.f_hz, "magnitude": np.abs(level.mean),
             "phase": np.angle(level.mean), "coherence": level.coherence,
             "spread": level.spread, "spread_kind": level.spread_kind,
             "repetitions": level.n_used, "run_ids": list(level.run_ids),
-            "left_out": [list(x) for x in level.left_out]}
+            "left_out": [list(x) for x in level.left_out], "response": channel.name,
+            "unit": frf_unit(channel)}
+
+
+def _response_json(channel: Channel, primary: str | None) -> dict[str, Any]:
+    return {"name": channel.name, "quantity": channel.quantity, "node": channel.node,
+            "direction": channel.direction, "column": column(channel),
+            "si_unit": channel.si_unit, "frf_unit": frf_unit(channel),
+            "primary": channel.name == primary}
+
+
+def _decision_json(d: Decision) -> dict[str, Any]:
+    return {"scenario": d.scenario, "level_n": d.level_n, "beta": d.beta,
+            "detected": d.detected, "detected_by": list(d.detected_by),
+            "channels": [{"response": t.response, "error": t.error, "threshold": t.threshold,
+                          "detected": t.detected} for t in d.tests],
+            "correction": d.correction, "confidence": d.confidence,
+            "per_channel_confidence": d.per_channel_confidence,
+            "per_channel_threshold": d.per_channel_threshold}
 
 
 def _run_json(r: Any) -> dict[str, Any]:
@@ -112,6 +154,10 @@ def _settings(result: StudyResult) -> dict[str, Any]:
     return {"data_dir": str(result.root), "reference": result.reference,
             "band_hz": list(result.band_hz), "confidence": result.confidence,
             "threshold": result.threshold, "fs_hz": result.fs_hz,
+            "correction": result.options.correction,
+            "per_channel_confidence": result.per_channel_confidence,
+            "per_channel_threshold": result.per_channel_threshold,
+            "responses": [c.name for c in result.responses],
             "spread": result.options.spread, "sigma": result.options.sigma,
             "split": result.options.split, "friction_force_n": _friction_used(result),
             "friction_source": "--friction-force" if result.options.friction_force_n
@@ -181,10 +227,15 @@ def render_html(result: StudyResult, plan: PlanComparison | None = None,
         parts.append(_figure(figures.error_figure(result, predicted), "error"))
     if plan is not None:
         parts += ["<h2>Predicted (rig plan) beside measured</h2>", _plan(plan)]
-    parts.append("<h2>FRFs per scenario</h2>")
-    for scenario in result.levels:
-        parts += [f"<h3>{_e(scenario)}</h3>", _figure(figures.frf_figure(result, scenario),
-                                                      f"frf-{scenario}")]
+    parts.append("<h2>FRFs per scenario and response channel</h2>")
+    for channel in result.responses:
+        anchor = "" if channel.name == result.primary else f"-{channel.name}"
+        for scenario in result.channel_levels[channel.name]:
+            parts += [f"<h3>{_e(scenario)}: {_e(channel.name)} ({_e(channel.quantity)} at "
+                      f"{_e(channel.node)} {_e(channel.direction)}, "
+                      f"{_e(frf_unit(channel))})</h3>",
+                      _figure(figures.frf_figure(result, scenario, channel.name),
+                              f"frf-{scenario}{anchor}")]
     trends = ([figures.modes_figure(result)] if result.modes else []) + list(trends)
     if trends:
         parts += ["<h2>Modal trends</h2>",
@@ -248,24 +299,61 @@ def _status(result: StudyResult) -> str:
     return head + f"<p>Problems (each left out, the rest analysed):</p><ul class='bad'>{items}</ul>"
 
 
+def _across(result: StudyResult, decisions: list[Decision]) -> str:
+    """The decisions across the channels: which channels detected, against which threshold."""
+    if not decisions:
+        return ""
+    head = ("<tr><th>scenario</th><th>Q0 (N)</th><th>decision</th><th>detected by</th>"
+            + "".join(f"<th>eps {_e(c.name)} (1)</th>" for c in result.responses) + "</tr>")
+    body = ""
+    for d in decisions:
+        eps = {t.response: t for t in d.tests}
+        cells = "".join(
+            f"<td class='{'bad' if eps[c.name].detected else ''}'>{eps[c.name].error:.3g}</td>"
+            if c.name in eps else "<td>-</td>" for c in result.responses)
+        body += (f"<tr><td class='l'>{_e(d.scenario)}</td><td>{d.level_n:g}</td>"
+                 f"<td class='{'bad' if d.detected else 'ok'}'>"
+                 f"{'DETECTED' if d.detected else 'not detected'}</td>"
+                 f"<td class='l'>{_e(', '.join(d.detected_by) or '-')}</td>{cells}</tr>")
+    return f"<table>{head}{body}</table>"
+
+
+def _correction_text(result: StudyResult) -> str:
+    m = len(result.responses)
+    if result.options.correction == "none":
+        return (f"<p>{m} response channel(s), each tested at {100 * result.confidence:.4g} % "
+                f"(z = {result.threshold:.3f}), no correction: the family-wise false-alarm "
+                f"rate is up to 1 - c^m.</p>")
+    return (f"<p>{m} response channel(s); a level is DETECTED when any channel's eps exceeds "
+            f"the per-channel threshold. Šidák correction: each channel at c^(1/m) = "
+            f"{100 * result.per_channel_confidence:.5g} % (z = "
+            f"{result.per_channel_threshold:.3f}), so that the family-wise confidence is "
+            f"{100 * result.confidence:.4g} % (z = {result.threshold:.3f} for one channel)."
+            f"</p>")
+
+
 def _decisions(result: StudyResult) -> str:
     def rows(tests: list[Detection]) -> str:
         return "".join(
-            f"<tr><td class='l'>{_e(d.scenario)}</td><td>{d.level_n:g}</td>"
+            f"<tr><td class='l'>{_e(d.scenario)}</td><td class='l'>{_e(d.response)}</td>"
+            f"<td>{d.level_n:g}</td>"
             f"<td>{'-' if d.beta is None else f'{d.beta:.3g}'}</td><td>{d.error:.3g}</td>"
             f"<td>{d.threshold:.3f}</td><td class='{'bad' if d.detected else 'ok'}'>"
             f"{'DETECTED' if d.detected else 'not detected'}</td><td>{d.repetitions}</td>"
             f"<td>{d.reference_repetitions}</td><td>{d.error_eq27:.3g}</td></tr>" for d in tests)
-    header = ("<tr><th>scenario</th><th>Q0 (N)</th><th>beta = F / Q0 (1)</th>"
+    header = ("<tr><th>scenario</th><th>response</th><th>Q0 (N)</th><th>beta = F / Q0 (1)</th>"
               "<th>eps, Eq. 28 (1)</th><th>threshold z (1)</th><th>decision</th><th>reps (runs)"
               f"</th><th>reference reps (runs)</th><th>band error, Eq. 27 ({_eq27_unit(result)})"
               "</th></tr>")
-    out = f"<table>{header}{rows(result.detections)}</table>" if result.detections else \
+    out = _correction_text(result) + _across(result, result.decisions)
+    out += ("<p>Per response channel:</p>"
+            f"<table>{header}{rows(result.detections)}</table>") if result.detections else \
         "<p class='bad'>No decisions (see the problems above).</p>"
     if result.false_alarm_tests:
         out += ("<p>False-alarm tests: the reference's repetitions split in two "
                 f"({_e(result.options.split)}); a detection here is a false alarm.</p>"
-                f"<table>{header}{rows(result.false_alarm_tests)}</table>")
+                + _across(result, result.false_alarm_decisions)
+                + f"<table>{header}{rows(result.false_alarm_tests)}</table>")
     if result.confusion is not None:
         out += "<p>Against the known truth:</p>" + _pairs(result.confusion)
     return out
@@ -329,6 +417,10 @@ def _settings_table(result: StudyResult) -> str:
             "confidence (1)": f"{s['confidence']:.6g}",
             "threshold z (1)": f"{s['threshold']:.3f} (two-sided normal quantile of the "
                                f"confidence)",
+            "response channels": ", ".join(s["responses"]),
+            "correction across channels": f"{s['correction']}: per channel "
+                                          f"{100 * s['per_channel_confidence']:.5g} %, z = "
+                                          f"{s['per_channel_threshold']:.3f}",
             "friction force F for beta": forces, "sample rate (Hz)": f"{s['fs_hz']:g}",
             "spread reading": s["spread"], "sigma": s["sigma"], "false-alarm split": s["split"],
             "estimator": s["estimator"], "segment (samples)": s["nperseg"],

@@ -3,7 +3,8 @@ reads every curve at the pointer's frequency, double-click to reset; rendered by
 `analysis.report` inlines once in the page, so the report opens offline).
 
 Each function draws one `StudyResult` view into a new `plotly.graph_objects.Figure`; they only draw
-what `analysis.study` computed. FRF magnitudes are in dB re 1 m/N, phases in degrees. Why plotly
+what `analysis.study` computed. FRF magnitudes are in dB re 1 unit of the response's FRF
+(m/N for a displacement, (m/s)/N, (m/s^2)/N, V/N), phases in degrees. Why plotly
 (sizes, build times, headless Chromium): docs/rig-analyze.md.
 """
 
@@ -18,6 +19,7 @@ from numpy.typing import NDArray
 from plotly.subplots import make_subplots
 
 from analysis.damage import Detection, LevelFrf
+from analysis.responses import frf_unit
 from analysis.study import StudyResult
 
 __all__ = ["LOW_COHERENCE", "band_range_db", "coherence_figure", "control_figure", "db",
@@ -128,12 +130,16 @@ def _level_traces(level: LevelFrf, name: str, color: str, band_hz: tuple[float, 
     return magnitude, phase
 
 
-def frf_figure(result: StudyResult, scenario: str) -> go.Figure:
+def frf_figure(result: StudyResult, scenario: str, response: str | None = None) -> go.Figure:
     """Per level (one row each): magnitude (dB, +-sigma band over the repetitions) and phase
-    (unwrapped in the band) of `scenario` against the reference at the same level; the y range
-    from the band, bins of low coherence (either curve) shaded orange, out-of-band grey."""
-    levels = result.levels[scenario]
-    reference = result.levels.get(result.reference, {}) if scenario != result.reference else {}
+    (unwrapped in the band) of `scenario` against the reference at the same level, of the
+    response channel `response` (default the primary); the y range from the band, bins of low
+    coherence (either curve) shaded orange, out-of-band grey."""
+    response = response or result.primary or ""
+    channel = next(c for c in result.responses if c.name == response)
+    by_scenario = result.channel_levels[response]
+    levels = by_scenario[scenario]
+    reference = by_scenario.get(result.reference, {}) if scenario != result.reference else {}
     band = result.band_hz
     fig = make_subplots(rows=len(levels), cols=2, shared_xaxes="all", vertical_spacing=0.12 /
                         len(levels), horizontal_spacing=0.08)
@@ -156,7 +162,7 @@ def frf_figure(result: StudyResult, scenario: str) -> go.Figure:
                        for a, b in low_coherence_spans(f, coherence)]
             shapes += [_rect(float(f[0]), band[0], axis, OUT_OF_BAND_FILL),
                        _rect(band[1], float(f[-1]), axis, OUT_OF_BAND_FILL)]
-        fig.update_yaxes(title_text=f"<b>{level_n:g} N</b><br>|X| (dB re 1 m/N)",
+        fig.update_yaxes(title_text=f"<b>{level_n:g} N</b><br>|H| (dB re 1 {frf_unit(channel)})",
                          range=band_range_db([frf for frf, _, _ in shown], band), row=row, col=1)
         fig.update_yaxes(title_text="phase (deg)", row=row, col=2)
     traces.append(go.Scatter(x=[None], y=[None], mode="markers", name=f"coherence < "
@@ -173,8 +179,9 @@ def frf_figure(result: StudyResult, scenario: str) -> go.Figure:
         shapes=shapes, template=TEMPLATE, height=ROW_PX * len(levels) + 140, hovermode="x",
         margin={"t": 70, "b": 50, "l": 70, "r": 20},
         legend={"orientation": "h", "yanchor": "bottom", "y": 1.0, "x": 0},
-        title={"text": f"{scenario}: FRF per level, mean +- sigma over the repetitions (grey: "
-                       f"outside the analysis band {band[0]:g}-{band[1]:g} Hz)",
+        title={"text": f"{scenario}, {response} ({channel.quantity} at {channel.node} "
+                       f"{channel.direction}): FRF per level, mean +- sigma over the repetitions "
+                       f"(grey: outside the analysis band {band[0]:g}-{band[1]:g} Hz)",
                "font": {"size": 14}, "y": 0.995, "yanchor": "top"})
     return fig
 
@@ -203,7 +210,11 @@ def coherence_figure(result: StudyResult) -> go.Figure:
 
 
 def _threshold_text(result: StudyResult) -> str:
-    return f"threshold z = {result.threshold:.2f} ({100 * result.confidence:.4g} % confidence)"
+    if len(result.responses) <= 1:
+        return f"threshold z = {result.threshold:.2f} ({100 * result.confidence:.4g} % confidence)"
+    return (f"per-channel threshold z = {result.per_channel_threshold:.2f} "
+            f"({100 * result.per_channel_confidence:.4g} % per channel, {result.options.correction}"
+            f": {100 * result.confidence:.4g} % over {len(result.responses)} channels)")
 
 
 def _beta_ticks(tests: Sequence[Detection]) -> dict[str, object]:
@@ -243,10 +254,13 @@ def error_figure(result: StudyResult, predicted: list[Detection] | None = None) 
         return out
 
     drawn = []
-    for scenario in dict.fromkeys(d.scenario for d in tests):
+    several = len(result.responses) > 1
+    for scenario, response in dict.fromkeys((d.scenario, d.response) for d in tests):
         split = scenario == result.reference
-        mine = sorted((d for d in tests if d.scenario == scenario), key=lambda d: d.level_n)
-        drawn += series(mine, f"{scenario} (false-alarm split)" if split else scenario,
+        mine = sorted((d for d in tests if (d.scenario, d.response) == (scenario, response)),
+                      key=lambda d: d.level_n)
+        name = f"{scenario}, {response}" if several else scenario
+        drawn += series(mine, f"{name} (false-alarm split)" if split else name,
                         "square" if split else "circle", "dot", True, True)
     for scenario in dict.fromkeys(d.scenario for d in predicted or []):
         mine = sorted((d for d in predicted or [] if d.scenario == scenario),
@@ -257,7 +271,8 @@ def error_figure(result: StudyResult, predicted: list[Detection] | None = None) 
     every = tests + list(predicted or [])
     log_y = bool(every) and min(d.error for d in every) > 0
     for col in (1, 2):
-        fig.add_hline(result.threshold, line_dash="dash", line_color="black", row=1, col=col,
+        fig.add_hline(result.per_channel_threshold, line_dash="dash", line_color="black", row=1,
+                      col=col,
                       annotation_text=_threshold_text(result), annotation_position="top left")
         fig.update_yaxes(title_text="error eps of Eq. (28) (1)", type="log" if log_y else None,
                          row=1, col=col)

@@ -256,7 +256,7 @@ def test_a_screenshot_of_an_frf_at_1_n_shows_curves_an_engineer_can_read(
     band = result.band_hz
     levels = {s: {q: _as_at_1_n(lv, band) for q, lv in by.items()}
               for s, by in result.levels.items()}
-    page = render_html(replace(result, levels=levels))
+    page = render_html(replace(result, channel_levels={result.primary: levels}))
     (tmp_path / "frf.html").write_text(_only(page, "frf-bolt"), encoding="utf-8")
     image = _screenshot(tmp_path / "frf.html", (1200, 800))
     height, width = image.shape[:2]

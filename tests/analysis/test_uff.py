@@ -36,12 +36,14 @@ def test_mean_frfs_and_coherences_read_back_with_every_field_a_modal_tool_uses(
         # one load case per scenario and level, shared by that level's FRF and coherence
         assert frf["load_case_id"] == coherence["load_case_id"] == i + 1
         assert frf["ver_num"] == 0  # a mean over repetitions
-        assert frf["id1"] == f"rig H1 FRF {scenario} Q0={level_n:g} N, mean of {level.n_used} runs"
+        assert frf["id1"] == (f"rig H1 FRF displacement {scenario} Q0={level_n:g} N, mean of "
+                              f"{level.n_used} runs")
         assert frf["id2"] == (f"campaign demo scenario {scenario} level {level_n:g} N load case "
                               f"{i + 1}")
         assert frf["id3"] == "21-Dec-26 07:45:09"  # ID line 3: DD-MMM-YY HH:MM:SS
-        assert frf["id4"] == f"repetitions={level.n_used} estimator=H1"
-        assert (frf["rsp_node"], frf["rsp_dir"], frf["ref_node"], frf["ref_dir"]) == (1, 1, 1, 1)
+        assert frf["id4"] == (f"repetitions={level.n_used} estimator=H1 response=displacement "
+                              f"node=driven")
+        assert (frf["rsp_node"], frf["rsp_dir"], frf["ref_node"], frf["ref_dir"]) == (1, 3, 1, 3)
         assert (frf["abscissa_spec_data_type"], frf["ordinate_spec_data_type"],
                 frf["orddenom_spec_data_type"]) == (18, 8, 13)
         assert (frf["ordinate_len_unit_exp"], frf["orddenom_force_unit_exp"]) == (1, 1)
