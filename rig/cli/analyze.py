@@ -8,6 +8,11 @@ Problems (a corrupt or incomplete file, NaNs, a missing reference, differing sam
 rates or bands, fewer than 2 repetitions) are printed on stderr naming the file and run; the rest
 is analysed.
 
+Every response channel of the runs' channel table is analysed against the reference force (its
+FRF, z-test and modes), one decision per damaged scenario and level across them with the Šidák
+correction (docs/frf-and-damage.md); `--response NAME` (repeatable) restricts the channels, a name
+that no run has exits 2 naming it and the channels there are.
+
 Exit codes: 0 complete result; 1 an unexpected failure; 2 bad input, nothing written (no such
 folder, no run files, a bad option, no usable run at all, a `--plan` file unreadable or of another
 campaign); 3 partial result: the outputs are written but some runs, levels or comparisons were
@@ -117,6 +122,10 @@ def analyze(
             "--include-foreign", help="Use runs of another campaign than the folder's manifest "
                                       "(default: left out, a partial result).")] = False,
         cluster: ClusterOption = None,
+        response: Annotated[list[str] | None, typer.Option(
+            "--response", help="Analyse only this response channel (repeatable; default: every "
+                               "response of the runs' channel table).", show_default=False)
+        ] = None,
 ) -> None:
     """Analyse recorded runs: FRF per scenario and level, damage z-test of Eq. (28), report."""
     with input_errors():
@@ -133,10 +142,13 @@ def analyze(
         settings = RunSettings(resolution_hz=resolution, band_hz=band, estimator=estimator,
                                max_control_error_db=max_control_error,
                                min_coherence=min_coherence, campaign_identity=identity,
-                               include_foreign=include_foreign)  # type: ignore[arg-type]
+                               include_foreign=include_foreign,
+                               responses=tuple(response) if response else None,
+                               )  # type: ignore[arg-type]
         with open_executor(cluster, workers) as executor:
             data = scan_campaign(data_dir, settings, executor=executor,
                                  progress=task_progress("rig analyze"))
+        _check_responses(data, response)
         unknown = sum(r.used and not r.campaign_identity for r in data.runs)
         if identity is not None and unknown:
             warnings.append(f"{unknown} run(s) without a campaign identity (written before rig "
@@ -155,6 +167,18 @@ def analyze(
     _print(result, comparison)
     if result.partial:
         raise typer.Exit(EXIT_PARTIAL)
+
+
+def _check_responses(data: object, names: list[str] | None) -> None:
+    """Exit 2 for a `--response` that no readable run's channel table has."""
+    available = list(dict.fromkeys(c.name for r in data.runs  # type: ignore[attr-defined]
+                                   if r.status != "unreadable" for c in r.channels
+                                   if not c.reference))
+    unknown = [n for n in names or [] if n not in available]
+    if unknown:
+        raise typer.BadParameter(f"expected response channels of the runs ({', '.join(available)}"
+                                 f"), got {', '.join(map(repr, unknown))}",
+                                 param_hint="'--response'")
 
 
 def _choice(option: str, value: str, allowed: tuple[str, ...]) -> None:
@@ -234,14 +258,24 @@ def _print(result: StudyResult, comparison: PlanComparison | None) -> None:
     used = sum(r.used for r in result.runs)
     typer.echo(f"{used} of {len(result.runs)} runs used; reference {result.reference!r}; band "
                f"{result.band_hz[0]:g}-{result.band_hz[1]:g} Hz; z = {result.threshold:.3f}")
+    several = len(result.responses) > 1
+    if several:
+        typer.echo(f"{len(result.responses)} response channels "
+                   f"({', '.join(c.name for c in result.responses)}), {result.options.correction}:"
+                   f" per channel z = {result.per_channel_threshold:.3f}")
     typer.echo(f"{'scenario':<16} {'Q0 N':>7} {'beta':>7} {'eps':>9} {'decision':<13} "
-               f"{'reps':>4} {'ref':>4}")
+               f"{'reps':>4} {'ref':>4}" + (" response" if several else ""))
     for d in result.detections + result.false_alarm_tests:
         name = d.scenario + (" (split)" if d.scenario == result.reference else "")
         beta = "-" if d.beta is None else f"{d.beta:.3g}"
         typer.echo(f"{name:<16} {d.level_n:7g} {beta:>7} {d.error:9.3g} "
                    f"{'DETECTED' if d.detected else 'not detected':<13} {d.repetitions:4d} "
-                   f"{d.reference_repetitions:4d}")
+                   f"{d.reference_repetitions:4d}" + (f" {d.response}" if several else ""))
+    for v in result.decisions + result.false_alarm_decisions if several else []:
+        name = v.scenario + (" (split)" if v.scenario == result.reference else "")
+        typer.echo(f"decision {name} at {v.level_n:g} N: "
+                   + (f"DETECTED by {', '.join(v.detected_by)}" if v.detected
+                      else "not detected"))
     if result.confusion is not None:
         c = result.confusion
         typer.echo(f"truth known: {c['detected']} detected, {c['missed']} missed, "
