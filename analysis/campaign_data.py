@@ -353,11 +353,19 @@ def _with_frf(record: RunRecord, run: Any, config: RunConfig,
         coherences[channel.name] = float(np.mean(estimate.coherence[in_band]))
     record = replace(record, mean_coherence=coherences[record.primary or ""],
                      coherences=coherences, estimates=estimates, record_estimates=records)
+    # the primary response's coherence decides whether the run is used; another channel's low
+    # coherence (a sensor far from the motion at a low level) is said, and the channel kept: its
+    # spread over the repetitions carries its noise into its own z-test
     low = [(name, value) for name, value in coherences.items() if value < settings.min_coherence]
+    limit = f"over {lo:g}-{hi:g} Hz < min_coherence = {settings.min_coherence:g}"
+    for name, value in low:
+        if name == record.primary:
+            which = "" if list(coherences) == [record.primary] else f" of {name!r}"
+            return record.leave_out(f"low coherence{which}: mean {value:.3f} {limit}")
     if low:
-        which = "" if list(coherences) == [record.primary] else f" of {low[0][0]!r}"
-        return record.leave_out(f"low coherence{which}: mean {low[0][1]:.3f} over "
-                                f"{lo:g}-{hi:g} Hz < min_coherence = {settings.min_coherence:g}")
+        said = "; ".join(f"low coherence of {name!r}: mean {value:.3f} {limit} (kept)"
+                         for name, value in low)
+        record = replace(record, note=f"{record.note}; {said}" if record.note else said)
     return record
 
 

@@ -341,7 +341,8 @@ def _decisions(result: StudyResult) -> str:
             f"<td>{d.threshold:.3f}</td><td class='{'bad' if d.detected else 'ok'}'>"
             f"{'DETECTED' if d.detected else 'not detected'}</td><td>{d.repetitions}</td>"
             f"<td>{d.reference_repetitions}</td><td>{d.error_eq27:.3g}</td></tr>" for d in tests)
-    header = ("<tr><th>scenario</th><th>response (channel)</th><th>Q0 (N)</th><th>beta = F / Q0 (1)</th>"
+    header = ("<tr><th>scenario</th><th>response (channel)</th><th>Q0 (N)</th>"
+              "<th>beta = F / Q0 (1)</th>"
               "<th>eps, Eq. 28 (1)</th><th>threshold z (1)</th><th>decision</th><th>reps (runs)"
               f"</th><th>reference reps (runs)</th><th>band error, Eq. 27 ({_eq27_unit(result)})"
               "</th></tr>")
