@@ -134,8 +134,12 @@ def _response_values(response: FakeResponse, force_n: NDArray[np.float64], cycle
 
 def _add_channels(path: Path, scenario: FakeScenario, table: tuple[Channel, ...], seed: int,
                   gain_n_per_v: float, cycle_s: float) -> None:
-    """Write the channel table into the closed run file and a column per simulated response."""
+    """Write the channel table into the closed run file (over the default one the recorder
+    wrote: the fake backend measures force and displacement only) and a column per simulated
+    response."""
     with h5py.File(path, "r+") as f:
+        if CHANNELS in f:
+            del f[CHANNELS]
         f.create_dataset(CHANNELS, data=table_json(table), dtype=h5py.string_dtype())
         if not scenario.responses:
             return
