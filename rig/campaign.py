@@ -40,6 +40,7 @@ from typing import Any
 from analysis.dataset import is_complete, read_blocks
 from rig.backends.base import Backend
 from rig.config import Campaign, RigSection
+from rig.loop.channels import extra_channels
 from rig.loop.cycle import Stop, run_once
 from rig.loop.signals import StopSignals, catching, install
 from rig.loop.sinks import Cause, Sink
@@ -50,6 +51,7 @@ from rig.run_progress import QUEUE_SIZE, ProgressSink, Relay, RunProgress, post_
 from rig.stimulus.control import DriveProfile
 from rig.stimulus.excitation import Excitation
 from rig.stimulus.learning import LEARN_COLUMNS, learn_from_blocks
+from sim.schema.channels import table_json
 from sim.schema.executor import Executor
 from sim.schema.lifetime import end_with_parent
 from sim.schema.runfile import RunMetadata, Truth
@@ -173,7 +175,8 @@ def make_backend(campaign: Campaign, run: PlannedRun) -> tuple[Backend, float]:
 
     bus = campaign.bus
     assert bus is not None and campaign.bus_path is not None
-    master = EthercatBackend(bus, interface=rig.interface)
+    extra = extra_channels(campaign.channels)  # inputs of the bus file (rig.config checks)
+    master = EthercatBackend(bus, interface=rig.interface, responses=[c.input for c in extra])
     if rig.emulator is None:
         return master, bus.cycle_s
     from rig.backends.emulated import EmulatedBus
@@ -183,6 +186,8 @@ def make_backend(campaign: Campaign, run: PlannedRun) -> tuple[Backend, float]:
             "--seed", str(run_seed(rig.seed, run))]
     if e.realtime_priority is not None:
         args += ["--realtime", str(e.realtime_priority)]
+    if extra:  # what the emulated terminals' other inputs measure
+        args += ["--channels", table_json(extra)]
     return EmulatedBus(master, e.interface, campaign.bus_path, args), bus.cycle_s
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import re
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 
 from rig.backends.base import BackendError
 from sim.schema.bus import (
@@ -24,7 +24,8 @@ from sim.schema.bus import (
     pdo_offsets,
 )
 
-__all__ = ["ATTEMPTS", "EL41X2", "dac_safe_state", "read_mapping", "record", "startup_hook"]
+__all__ = ["ATTEMPTS", "EL41X2", "dac_safe_state", "image_mismatch", "read_entries",
+           "read_mapping", "record", "startup_hook"]
 
 ATTEMPTS = 3
 EL41X2 = re.compile(r"^EL41\d2(-\d{4})?$")
@@ -64,6 +65,12 @@ def _slave_text(interface: str, position: int, name: str) -> str:
 def read_mapping(slave: object, output: bool) -> Offsets:
     """Where each object sits in the slave's output (0x1C12) or input (0x1C13) image, read over
     CoE as SOEM's `ecx_readPDOmap` reads it: `ATTEMPTS` tries, then the last error."""
+    return pdo_offsets(read_entries(slave, output))
+
+
+def read_entries(slave: object, output: bool) -> list[tuple[int, int, int]]:
+    """The (index, subindex, bits) of every entry the slave's assigned output (0x1C12) or input
+    (0x1C13) PDOs map, in image order, read over CoE: `ATTEMPTS` tries, then the last error."""
     assign = 0x1C12 if output else 0x1C13
     for attempt in range(ATTEMPTS):
         try:
@@ -73,13 +80,30 @@ def read_mapping(slave: object, output: bool) -> Offsets:
                 for j in range(1, slave.sdo_read(pdo, 0)[0] + 1):  # type: ignore[attr-defined]
                     word = struct.unpack("<I", slave.sdo_read(pdo, j)[:4])[0]  # type: ignore
                     entries.append((word >> 16, word >> 8 & 0xFF, word & 0xFF))
-            return pdo_offsets(entries)
+            return entries
         except _errors() as exc:
             if attempt == ATTEMPTS - 1:
                 raise BackendError(f"cannot read the PDO mapping (0x{assign:04X}) of "
                                    f"{slave.name} over CoE: {type(exc).__name__} "  # type: ignore
                                    f"{exc}") from None
     raise AssertionError("unreachable")
+
+
+def image_mismatch(slaves: list, positions: Iterable[int]) -> str:
+    """"" if the process images SOEM sized (`config_map`) of the CoE slaves at `positions`
+    (0-based) hold the PDOs their CoE assignments map, else what differs. SOEM reads each
+    mapping once; when a mailbox reply is lost (a host stalled past SOEM's mailbox timeout) it
+    sizes an image short, which the slave then refuses on its way to SAFE_OP (AL 0x001D or
+    0x001E)."""
+    for position in sorted(positions):
+        slave = slaves[position]
+        for output, image in ((True, slave.output), (False, slave.input)):
+            bits = sum(b for _, _, b in read_entries(slave, output))
+            if (bits + 7) // 8 != len(image):
+                return (f"slave {position + 1} ({slave.name}): SOEM sized its "
+                        f"{'output' if output else 'input'} image {len(image)} bytes, its CoE "
+                        f"mapping holds {bits} bits")
+    return ""
 
 
 def startup_hook(interface: str, slave: object, position: int, spec: SlaveSpec

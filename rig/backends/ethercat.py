@@ -36,6 +36,7 @@ from __future__ import annotations
 import socket
 import struct
 import time
+from collections.abc import Sequence
 
 from rig.backends import coe
 from rig.backends.base import BackendError, BackendInfo, BusStats, Sample
@@ -67,6 +68,11 @@ class BusMismatch(BackendError):
         self.problems = problems
         super().__init__(f"EtherCAT on {interface}: the bus does not match the configuration:\n"
                          + "\n".join(f"  {p}" for p in problems))
+
+
+class _ImageMismatch(BackendError):
+    """SOEM sized a process image otherwise than the slave's CoE mapping (`coe.image_mismatch`):
+    the bring-up is made again."""
 
 
 class _Signal:
@@ -175,11 +181,18 @@ def scan(interface: str) -> list[FoundSlave]:
 
 class EthercatBackend:
     """The rig on EtherCAT as the bus file `config` describes it (`interface` overrides the
-    file's, e.g. for a test's veth pair)."""
+    file's, e.g. for a test's veth pair); `responses`: the bus inputs (`signals.inputs` keys) of
+    the run's other channels, in the order of their `Sample.responses`."""
 
-    def __init__(self, config: BusConfig, *, interface: str | None = None) -> None:
+    def __init__(self, config: BusConfig, *, interface: str | None = None,
+                 responses: Sequence[str] = ()) -> None:
         self.config = config
         self.interface = interface or config.interface
+        self.responses = tuple(responses)
+        unknown = [r for r in self.responses if r not in config.signals.inputs]
+        if unknown:
+            raise BackendError(f"responses: expected inputs of the bus file "
+                               f"{sorted(config.signals.inputs)}, got {unknown}")
         self.stats = BusStats()
         self._master: object | None = None
         self._in_op = False
@@ -193,16 +206,23 @@ class EthercatBackend:
         if self._master is not None:
             raise BackendError("EtherCAT backend: already open")
         _frame_timeouts(self.config.receive_timeout_us)
-        master = _open_master(self.interface)
-        self._master = master
-        try:
-            return self._bring_up(master)
-        except BaseException as exc:
-            self._shutdown(send_safe=False)
-            if type(exc).__module__.startswith("pysoem"):  # a frame SOEM lost, named
-                raise BackendError(f"EtherCAT on {self.interface}: bring-up failed: "
-                                   f"{type(exc).__name__} {exc}".rstrip()) from exc
-            raise
+        for attempt in range(coe.ATTEMPTS):
+            master = _open_master(self.interface)
+            self._master = master
+            try:
+                return self._bring_up(master)
+            except _ImageMismatch as exc:  # SOEM lost a mailbox reply: bring it up again
+                self._shutdown(send_safe=False)
+                if attempt == coe.ATTEMPTS - 1:
+                    raise BackendError(f"EtherCAT on {self.interface}: bring-up failed "
+                                       f"{coe.ATTEMPTS} times: {exc}") from None
+            except BaseException as exc:
+                self._shutdown(send_safe=False)
+                if type(exc).__module__.startswith("pysoem"):  # a frame SOEM lost, named
+                    raise BackendError(f"EtherCAT on {self.interface}: bring-up failed: "
+                                       f"{type(exc).__name__} {exc}".rstrip()) from exc
+                raise
+        raise AssertionError("unreachable")
 
     def _bring_up(self, master: object) -> BackendInfo:
         import pysoem
@@ -223,6 +243,12 @@ class EthercatBackend:
         self._force, self._disp, self._drive = (
             self._signal(slaves, key, output=key == "drive")
             for key in ("force", "displacement", "drive"))
+        self._inputs = [self._signal(slaves, key, output=False) for key in self.responses]
+        coe_slaves = {i for i, _ in self._mappings} | {
+            i for i, spec in enumerate(cfg.slaves) if spec.startup or spec.record or spec.outputs}
+        mismatch = coe.image_mismatch(slaves, coe_slaves)
+        if mismatch:
+            raise _ImageMismatch(mismatch)
         dac = cfg.slave_index(cfg.signals.drive.slave)
         safe_state = coe.dac_safe_state(self.interface, slaves[dac], dac, cfg.slaves[dac],
                                         cfg.signals.drive)
@@ -247,10 +273,12 @@ class EthercatBackend:
         self._raw_counter: int | None = None
         self._counter = 0
         self._last = (0.0, 0.0)
+        self._values = [0.0] * len(self._inputs)  # the responses' last good values (SI)
         master.send_processdata()
         if master.receive_processdata(_STATE_TIMEOUT_US) == self._expected_wkc:
             self._decode(self._force.slave.input)
         self._sample.force_n, self._sample.displacement_m = self._last
+        self._sample.responses = self._values
         identity = "; ".join(f"{f.position}: {f.identity()}" for f in found)
         return BackendInfo(
             kind="ethercat", cycle_s=cfg.cycle_s,
@@ -276,10 +304,11 @@ class EthercatBackend:
     def _signal(self, slaves: list, key: str, *, output: bool) -> _Signal:
         """Signal `key` placed in its slave's image: by its object in the mapping read over CoE,
         or at its byte offset (BackendError naming the key if it is not there)."""
-        spec = getattr(self.config.signals, key)
+        spec = self.config.signals.spec(key)
         index = self.config.slave_index(spec.slave)
         slave = slaves[index]
         size = len(slave.output if output else slave.input)
+        key = key if key in ("force", "displacement", "drive") else f"inputs.{key}"
         mapping = self._mapping(slaves, index, output) if spec.object is not None else None
         try:
             offset = spec.place(key, mapping, size, f"the {'output' if output else 'input'} "
@@ -293,12 +322,13 @@ class EthercatBackend:
         its `why` text (made now: the cycle only compares)."""
         cfg = self.config
         out: dict[int, list[tuple[int, int, str]]] = {}
-        for key in ("force", "displacement"):
-            spec = getattr(cfg.signals, key)
+        for key in ("force", "displacement", *self.responses):
+            spec = cfg.signals.spec(key)
             index = cfg.slave_index(spec.slave)
             size = len(slaves[index].input)
             for bit in spec.status:
-                where = f"signals.{key}.status {bit.name!r}"
+                name = key if key in ("force", "displacement") else f"inputs.{key}"
+                where = f"signals.{name}.status {bit.name!r}"
                 mapping = (self._mapping(slaves, index, False) if bit.object is not None
                            else None)
                 try:
@@ -464,6 +494,10 @@ class EthercatBackend:
             count = self._counter
         self._raw_counter = raw
         self._last = (force, d.spec.value(count))
+        values = self._values
+        for j, e in enumerate(self._inputs):
+            image = force_image if e.slave is f.slave else e.slave.input  # type: ignore
+            values[j] = e.spec.value(e.fmt.unpack_from(image, e.offset)[0])
 
     # -- AL states beside the cycle -----------------------------------------------------------
     def _check_states(self, why: str) -> None:

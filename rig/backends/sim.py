@@ -2,7 +2,7 @@
 
 `open` builds the plant (at rest, its seed's sequences from the start); `exchange` steps it one
 cycle with the drive held and returns the load cell's and the encoder's readings, and those of
-the channel table's simulated response sensors (`rig.backends.sim_sensors`), in one reused
+the channel table's simulated response sensors (`sim.channel_sensors`), in one reused
 `Sample`; `close` leaves it. Every cycle is fresh (`ok` is always True). The loop may run it in
 virtual time (as fast as it goes) or paced.
 """
@@ -12,7 +12,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from rig.backends.base import BackendError, BackendInfo, Sample
-from rig.backends.sim_sensors import ModelSensors
+from rig.loop.channels import extra_channels
+from sim.channel_sensors import ModelSensors
 from sim.plant import Plant, PlantConfig
 from sim.schema.channels import DEFAULT_TABLE, Channel
 
@@ -37,7 +38,7 @@ class SimBackend:
         """Build the plant at rest; the drive starts at 0 V."""
         c = self.plant_config
         self._plant = Plant(c, self.scenario, self.seed)
-        self._sensors = ModelSensors(self.channels, self._plant, c, self.seed)
+        self._sensors = ModelSensors(extra_channels(self.channels), self._plant, c, self.seed)
         self._sample = Sample(responses=self._sensors.values)
         levels = ", ".join(
             f"{'+'.join(names)} {static:.4g}/{kinetic:.4g} N" for names, (static, kinetic)

@@ -3,9 +3,12 @@
     python -m sim.ethercat --iface ecs0 --bus configs/rig/reference.yaml \
         [--plant configs/plant/pantograph.yaml --scenario safe --seed 0] \
         [--slaves EK1100,EL3356,EL4132] [--fault lose:probability=0.001 ...] [--events FILE] \
-        [--realtime 50] [--parent PID] [--encoder-counts N]
+        [--realtime 50] [--parent PID] [--encoder-counts N] [--channels JSON]
 
-Without `--plant` a static linear stand-in (`LinearPlant`) is bound. `--encoder-counts N`: the
+Without `--plant` a static linear stand-in (`LinearPlant`) is bound. `--channels JSON`: a
+campaign's channels whose `input` names one of the bus file's `signals.inputs` (a channel table,
+`sim.schema.channels.table_json`): each such input carries that channel's measurement of the
+plant (`sim.channel_sensors`; `rig acquire` passes it). `--encoder-counts N`: the
 encoder reads N counts with the plant at rest (an EL5101 keeps its count from earlier runs).
 `--slaves` emulates another line than the file's (names from the terminal catalogue) to show a
 master refusing it. Events are JSON lines on stdout (or FILE). SIGTERM or SIGINT stops it; so does
@@ -20,6 +23,7 @@ import argparse
 import os
 import signal
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from sim.ethercat.binding import (
@@ -35,6 +39,7 @@ from sim.ethercat.segment import Segment
 from sim.ethercat.server import Events, serve
 from sim.ethercat.terminals import CATALOGUE, Terminal, TerminalError, terminal_for
 from sim.schema.bus import BusConfig, load_bus
+from sim.schema.channels import table_from_json
 from sim.schema.configfile import ConfigError
 from sim.schema.lifetime import end_with_parent
 
@@ -55,6 +60,9 @@ def _parser() -> argparse.ArgumentParser:
                    "one's parent, ends")
     p.add_argument("--encoder-counts", type=int, default=0, metavar="N", help="the encoder's "
                    "count with the plant at rest (default 0)")
+    p.add_argument("--channels", help="JSON channel table (sim.schema.channels.table_json): "
+                   "what the bus file's other inputs measure (each channel's input names one), "
+                   "needs --plant")
     p.add_argument("--events", type=Path, help="write the JSON-lines events here (default: "
                    "stdout)")
     return p
@@ -72,9 +80,14 @@ def _terminals(config: BusConfig, names: str | None) -> list[Terminal]:
     return out
 
 
-def _plant(args: argparse.Namespace, config: BusConfig) -> SteppedPlant:
+def _plant(args: argparse.Namespace, config: BusConfig
+           ) -> tuple[SteppedPlant, Callable[[], list[float]] | None, list[str]]:
+    """The plant, and with --channels the reading of the other inputs and their keys."""
     if args.plant is None:
-        return LinearPlant()
+        if args.channels:
+            raise ValueError("--channels: needs --plant (the linear stand-in has no nodes)")
+        return LinearPlant(), None, []
+    from sim.channel_sensors import ModelSensors
     from sim.plant import Plant, load_plant
 
     plant_config = load_plant(args.plant)
@@ -83,7 +96,15 @@ def _plant(args: argparse.Namespace, config: BusConfig) -> SteppedPlant:
                          f"{plant_config.cycle_s:g} s")
     plant = Plant(plant_config, args.scenario, args.seed)
     plant.prepare()  # every matrix now: a cache miss in a cycle would cost several ms
-    return plant
+    if not args.channels:
+        return plant, None, []
+    channels = table_from_json(args.channels)
+    unknown = [c.input for c in channels if c.input not in config.signals.inputs]
+    if unknown:
+        raise ValueError(f"--channels: inputs {unknown} are not among the bus file's inputs "
+                         f"{sorted(config.signals.inputs)}")
+    sensors = ModelSensors(channels, plant, plant_config, args.seed)
+    return plant, sensors.read, [c.input for c in channels]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -96,10 +117,10 @@ def main(argv: list[str] | None = None) -> int:
         slaves = [SlaveController(t, i, listener=events.state_listener)
                   for i, t in enumerate(_terminals(config, args.slaves))]
         segment = Segment(slaves)
-        plant = _plant(args, config)
+        plant, read_inputs, inputs = _plant(args, config)
         if args.encoder_counts:
             plant = OffsetPlant(plant, args.encoder_counts * config.signals.displacement.scale)
-        binding = ProcessBinding(config, slaves, plant)
+        binding = ProcessBinding(config, slaves, plant, inputs, read_inputs)
         faults = FaultInjector([parse_fault(f) for f in args.fault], segment, seed=args.seed)
     except (ConfigError, TerminalError, BindingError, FaultError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -6,7 +6,9 @@ advances one cycle with it held, and the measured force (N) and displacement (m)
 inputs: an EL3356 measures the force as its own settings say (`sim.ethercat.load_cell`: filter,
 update, weight calculation, status), any other input and the encoder with the rig file's
 calibration inverted (saturated to the entry's range, the encoder counter wrapping and set by its
-"set counter": `sim.ethercat.encoder`). The next
+"set counter": `sim.ethercat.encoder`), and the other inputs (`signals.inputs`) with what the
+campaign's channels measure there (`sim.channel_sensors`, each value through its entry's
+calibration inverted, as the encoder). The next
 frame reads them: the inputs a frame returns were latched before its outputs act, as on a real
 bus, so the samples lag the in-process backend's by one cycle (force and displacement alike: the
 FRF is unchanged).
@@ -15,7 +17,7 @@ FRF is unchanged).
 from __future__ import annotations
 
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Protocol
 
 from sim.ethercat.encoder import SetCounter
@@ -121,7 +123,7 @@ def _find(config: BusConfig, key: str, slaves: list[SlaveController]
           ) -> SlaveController | None:
     """The emulated slave carrying signal `key`: the configured position if the emulated line
     has the configured slave there, else the first emulated slave of that name, else None."""
-    index = config.slave_index(getattr(config.signals, key).slave)
+    index = config.slave_index(config.signals.spec(key).slave)
     name = config.slaves[index].name
     if index < len(slaves) and slaves[index].terminal.name == name:
         return slaves[index]
@@ -165,7 +167,8 @@ class ProcessBinding:
     """
 
     def __init__(self, config: BusConfig, slaves: list[SlaveController],
-                 plant: SteppedPlant) -> None:
+                 plant: SteppedPlant, inputs: Sequence[str] = (),
+                 read_inputs: Callable[[], Sequence[float]] | None = None) -> None:
         sig = config.signals
         self.unbound: list[str] = []
         entries: dict[str, _Entry | None] = {}
@@ -183,6 +186,14 @@ class ProcessBinding:
         self._cell = (load_cell_for(force_slave, config.cycle_s) if force_slave is not None
                       and force_slave.terminal.load_cell_update_s is not None else None)
         self._set_counter = None if self._disp is None else _set_counter_for(self._disp)
+        self._inputs: list[_Entry | None] = []
+        for key in inputs:  # the other inputs: what `read_inputs` measures, in its order
+            slave = _find(config, key, slaves)
+            if slave is None:
+                self.unbound.append(f"inputs.{key}")
+            self._inputs.append(None if slave is None else
+                                _Entry(f"inputs.{key}", sig.inputs[key], slave, output=False))
+        self._read_inputs = read_inputs
         self.plant = plant
         self.steps = 0
         self.drive_v = 0.0
@@ -211,4 +222,8 @@ class ProcessBinding:
                                         e.slave.output_image())
                 count -= handshake.span if count > e.spec.type_range()[1] else 0
             e.fmt.pack_into(e.slave.mem, e.address, count)
+        if self._read_inputs is not None:
+            for e, value in zip(self._inputs, self._read_inputs(), strict=True):
+                if e is not None and e.address is not None:
+                    e.fmt.pack_into(e.slave.mem, e.address, e.count(value))
         self.steps += 1

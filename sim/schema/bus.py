@@ -283,13 +283,28 @@ class SignalSpec(StrictModel):
         return min(max(c, lo), hi)
 
 
+InputName = Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9_-]*$", max_length=64)]
+
+
 class Signals(StrictModel):
     """Which entries carry the measured force (N), the measured displacement (m) and the drive
-    (V) to the exciter's amplifier."""
+    (V) to the exciter's amplifier, and the other inputs by name (a response sensor's terminal
+    input, e.g. an EL3102 channel from an accelerometer's conditioner): a campaign's channel
+    with `input: NAME` reads `inputs[NAME]` (its `unit`: the channel's SI unit)."""
 
     force: SignalSpec
     displacement: SignalSpec
     drive: SignalSpec
+    inputs: dict[InputName, SignalSpec] = Field(default_factory=dict)
+
+    def spec(self, key: str) -> SignalSpec:
+        """`force`, `displacement`, `drive`, or `inputs[key]`."""
+        return getattr(self, key) if key in ("force", "displacement", "drive") \
+            else self.inputs[key]
+
+    def names(self) -> list[str]:
+        """Every signal's key: the three of the rig, then the inputs'."""
+        return ["force", "displacement", "drive", *self.inputs]
 
 
 def dac_safe_state_objects(drive: SignalSpec) -> tuple[int, int]:
@@ -317,12 +332,18 @@ class BusConfig(StrictModel):
     @model_validator(mode="after")
     def _refs(self) -> BusConfig:
         problems: list[tuple[tuple[str | int, ...], str, object]] = []
-        for key in ("force", "displacement", "drive"):
-            ref = getattr(self.signals, key).slave
+        for key in self.signals.names():
+            ref = self.signals.spec(key).slave
+            where = ("signals", key) if key in ("force", "displacement", "drive") \
+                else ("signals", "inputs", key)
             try:
                 self.slave_index(ref)
             except ValueError as exc:
-                problems.append((("signals", key, "slave"), str(exc), ref))
+                problems.append(((*where, "slave"), str(exc), ref))
+        for key in ("force", "displacement", "drive"):
+            if key in self.signals.inputs:
+                problems.append((("signals", "inputs", key), f"{key!r} is the rig's own signal "
+                                 "(signals." + key + "); name the input otherwise", key))
         if not problems:
             problems += self._safe_state_problems()
         if problems:

@@ -1,6 +1,6 @@
 """The channel table on the acquisition side: validated against the plant with FILE:LINE errors,
 measured by the simulated rig where it says, recorded whole in every run file, its levels acted
-on by the loop, its calibrations checked (`sim.schema.channels`, `rig.backends.sim_sensors`,
+on by the loop, its calibrations checked (`sim.schema.channels`, `sim.channel_sensors`,
 `rig.loop.channel_levels`)."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The simulated rig's response sensors: the channel table's `input: model` channels (SI).
+"""Simulated response sensors: the channel table's channels read from the plant's state (SI).
 
 Each reads the plant's true state at its node at the end of the cycle: displacement (m),
 velocity (m/s) or acceleration (m/s^2, the change of velocity over the cycle divided by the
@@ -20,59 +20,57 @@ from sim.plant import Plant
 from sim.plant_config import PlantConfig
 from sim.schema.channels import Channel
 
-__all__ = ["ModelSensors", "model_channels"]
+__all__ = ["ModelSensors"]
 
 _NOISE_STREAM = 0x5E5
 """The noise's stream of the run's seed (`np.random.SeedSequence([seed, stream, channel])`)."""
 _BLOCK = 4096
-
-
-def model_channels(channels: Sequence[Channel]) -> list[Channel]:
-    """The channels this module simulates (`input: model`), in table order: the run file's
-    `ch_<name>` columns and `Sample.responses`, in that order."""
-    return [c for c in channels if c.input == "model"]
+_KINDS = ("displacement", "velocity", "acceleration")
 
 
 class ModelSensors:
-    """The `model` channels of `channels` on `plant` (the run's `config` and `scenario`)."""
+    """The sensors of `channels` (each a displacement, velocity or acceleration at its node) on
+    `plant` (the run's `config` and scenario); `values` in the order of `channels`: the simulated
+    rig's `ch_<name>` columns in process, an emulated terminal's inputs over the bus."""
 
     def __init__(self, channels: Sequence[Channel], plant: Plant, config: PlantConfig,
                  seed: int) -> None:
-        chosen = model_channels(channels)
+        chosen = list(channels)
         self._plant = plant
-        self._dt = plant.cycle_s
+        self._rate = 1.0 / plant.cycle_s
         dofs = [_dof_of(c.node, plant, config) for c in chosen]
-        self._index = [plant.state_index(d) for d in dofs]
-        self._kind = [c.quantity for c in chosen]
-        self._step = [c.resolution * c.scale for c in chosen]
-        self._noise = [c.noise * c.scale for c in chosen]
+        # per channel, made once: where its DOF's displacement and velocity sit in the state,
+        # what it measures (0 displacement, 1 velocity, 2 acceleration), its noise RMS and step
+        self._plan = [(*plant.state_index(d), _KINDS.index(c.quantity), c.noise * c.scale,
+                       c.resolution * c.scale, j)
+                      for j, (d, c) in enumerate(zip(dofs, chosen, strict=True))]
         self._rng = [np.random.default_rng(np.random.SeedSequence([seed, _NOISE_STREAM, j]))
                      for j in range(len(chosen))]
-        self._draws = [np.zeros(_BLOCK) for _ in chosen]
+        self._draws: list[list[float]] = [[] for _ in chosen]
         self._next = _BLOCK
         self._velocity = [plant.state_of(d)[1] for d in dofs]
         self.values = [0.0] * len(chosen)
 
     def read(self) -> list[float]:
-        """Each channel's reading of the cycle just stepped (SI), into `values` (reused)."""
+        """Each channel's reading of the cycle just stepped (SI), into `values` (reused). The hot
+        path: Python floats and lists only (the noise drawn `_BLOCK` cycles at a time)."""
         if self._next == _BLOCK:
-            for rng, draws in zip(self._rng, self._draws, strict=True):
-                draws[:] = rng.standard_normal(_BLOCK)
+            self._draws = [rng.standard_normal(_BLOCK).tolist() for rng in self._rng]
             self._next = 0
-        i, values, z = self._next, self.values, self._plant.state
-        for j, (at_x, at_v) in enumerate(self._index):
-            x, v = float(z[at_x]), float(z[at_v])
-            kind = self._kind[j]
-            if kind == "displacement":
-                value = x
-            elif kind == "velocity":
+        i, values, item = self._next, self.values, self._plant.state.item
+        velocity, draws, rate = self._velocity, self._draws, self._rate
+        for at_x, at_v, kind, noise, step, j in self._plan:
+            v = item(at_v)
+            if kind == 0:
+                value = item(at_x)
+            elif kind == 1:
                 value = v
             else:
-                value = (v - self._velocity[j]) / self._dt
-            self._velocity[j] = v
-            value += self._noise[j] * self._draws[j][i]
-            step = self._step[j]
-            values[j] = round(value / step) * step if step > 0 else value
+                value = (v - velocity[j]) * rate
+            velocity[j] = v
+            if noise:
+                value += noise * draws[j][i]
+            values[j] = round(value / step) * step if step else value
         self._next = i + 1
         return values
 
