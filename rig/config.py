@@ -258,10 +258,38 @@ def _channel_problems(campaign: Campaign) -> list[tuple[tuple[str | int, ...], s
             if c.input in ("load_cell", "encoder") and c.node not in ("driven", driven):
                 problems.append((("channels", i, "node"), f"the {c.input} is at the driven mass "
                                  f"{driven!r}", c.node))
-        elif c.input not in ("load_cell", "encoder"):
-            problems.append((("channels", i, "input"), "the ethercat backend reads the bus "
-                             "file's force (load_cell) and displacement (encoder) only, yet",
-                             c.input))
+        elif campaign.bus is not None:
+            problems += _bus_channel_problems(campaign, i, c)
+    return problems
+
+
+def _bus_channel_problems(campaign: Campaign, i: int,
+                          c: Channel) -> list[tuple[tuple[str | int, ...], str, object]]:
+    """A channel on the ethercat backend: its input the bus file's force (`load_cell`),
+    displacement (`encoder`) or one of its `signals.inputs`, in the channel's SI unit; with the
+    emulated segment, a node of its plant and a quantity the emulator can measure."""
+    bus, where = campaign.bus, ("channels", i)
+    assert bus is not None
+    if c.input in ("load_cell", "encoder"):
+        return []
+    if c.input not in bus.signals.inputs:
+        return [((*where, "input"), f"expected load_cell, encoder or an input of the bus file "
+                 f"{campaign.bus_path} ({', '.join(sorted(bus.signals.inputs)) or 'it has none'})",
+                 c.input)]
+    problems: list[tuple[tuple[str | int, ...], str, object]] = []
+    unit = bus.signals.inputs[c.input].unit
+    if unit != c.si_unit:
+        problems.append(((*where, "input"), f"the bus input {c.input!r} is in {unit}, the "
+                         f"channel's {c.quantity} in {c.si_unit}", c.input))
+    plant = campaign.emulator_plant
+    if plant is not None:
+        nodes = _plant_nodes(plant)
+        if c.node not in nodes:
+            problems.append(((*where, "node"), f"expected a node of the emulated plant "
+                             f"{plant.name!r} ({', '.join(sorted(nodes))})", c.node))
+        if c.quantity not in ("displacement", "velocity", "acceleration"):
+            problems.append(((*where, "quantity"), "the emulator measures displacement, "
+                             "velocity or acceleration", c.quantity))
     return problems
 
 

@@ -358,3 +358,63 @@ def test_an_emulated_campaign_on_a_pair_already_served_is_refused(tmp_path, link
                                                  r"EtherCAT socket on the veth pair, found "
                                                  rf"\{{'{link[0]}': 0, '{link[1]}': 1\}}")
     assert link_kind(link[0]) == ("veth", link[1])  # a pair it did not make is left
+
+
+ALT = ROOT / "configs/rig/alt.yaml"
+TIP_INPUT = """  inputs:
+    tip:                   # EL3102 channel 2: an accelerometer's conditioner, 1 V per m/s^2
+      slave: EL3102
+      object: "0x6010:11"
+      type: s16
+      scale: 3.0518509475997192e-4   # 1 (m/s^2)/V x 10 V / 32767
+      unit: m/s^2
+  drive:"""
+TABLE = """channels:
+  - {{name: force, quantity: force, unit: N, node: pan-head, input: load_cell, reference: true}}
+  - {{name: head, quantity: displacement, unit: m, node: pan-head, input: encoder}}
+  - {{name: tip, quantity: acceleration, unit: m/s^2, node: bar-vertical, input: {tip},
+     sensor: {{make: PCB, model: 352C33, serial: LW260119}}}}
+"""
+
+
+@pytest.mark.slow
+def test_a_response_channel_on_an_el3102_input_has_the_in_process_frf(tmp_path, link, bus_file):
+    """The bar tip's accelerometer on the EL3102's second input of the alt bus, over the emulated
+    segment that `rig acquire` starts (its `--channels`), against the same channel simulated in
+    process: the tip's FRF to the force agrees within 1 % where both are coherent."""
+    tag = os.getpid() % 100000
+    master, emulator = f"ecm{tag}c", f"ecs{tag}c"
+    bus = bus_file(ALT, **{"  drive:": TIP_INPUT})
+    over = _campaign(tmp_path, _emulated_rig(master, emulator, bus), duration_s=DURATION_S,
+                     scenarios=TWO_SCENARIOS)
+    over.path.write_text(over.path.read_text() + TABLE.format(tip="tip"))
+    res = subprocess.run([sys.executable, "-m", "rig", "acquire", str(over.path), "--yes",
+                          "--no-view", "--out", str(tmp_path / "bus")],
+                         cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    sim = _campaign(tmp_path, f"{{backend: sim, plant: {PLANT}, seed: {SEED}}}",
+                    duration_s=DURATION_S, scenarios=TWO_SCENARIOS)
+    sim.path.write_text(sim.path.read_text() + TABLE.format(tip="model"))
+    run_campaign(load_campaign(sim.path), out=tmp_path / "sim", selection=Selection(),
+                 resume=False, realtime=False, confirm=lambda _: True, report=lambda _: None)
+    run = "runs/bolt-removed/L1-7N/rep01.h5"
+    over_bus, twin = read_run(tmp_path / "bus" / run), read_run(tmp_path / "sim" / run)
+    assert over_bus.end_status == "complete" and over_bus.stop["bad_cycles"] == 0
+    with h5py.File(tmp_path / "bus" / run) as f:
+        assert "--channels" in f["start/backend_details"].attrs["emulator"]
+    h_bus, h_sim = _frf(over_bus, "force_n", "ch_tip"), _frf(twin, "force_n", "ch_tip")
+    coherent = np.minimum(h_bus.coherence, h_sim.coherence) >= MIN_COHERENCE
+    assert coherent.sum() >= 0.5 * len(coherent)
+    rel = np.abs(h_bus.h - h_sim.h)[coherent] / np.abs(h_sim.h)[coherent]
+    assert rel.max() <= 0.01, rel.max()
+    assert np.max(np.abs(over_bus.column("ch_tip"))) > 1.0  # the bar's own motion, m/s^2
+
+
+def test_a_channel_on_an_input_the_bus_file_lacks_is_refused(tmp_path, bus_file):
+    bus = bus_file(ALT)
+    campaign = _campaign(tmp_path, f"{{backend: ethercat, bus: {bus}, seed: {SEED}}}",
+                         duration_s=4.0)
+    campaign.path.write_text(campaign.path.read_text() + TABLE.format(tip="accel"))
+    with pytest.raises(ConfigError, match=r"channels\[2\]\.input: expected load_cell, encoder or "
+                                          r"an input of the bus file .*\(it has none\)"):
+        load_campaign(campaign.path)
