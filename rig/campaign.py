@@ -52,12 +52,11 @@ from rig.stimulus.control import DriveProfile
 from rig.stimulus.excitation import Excitation
 from rig.stimulus.learning import LEARN_COLUMNS, learn_from_blocks
 from sim.schema.channels import table_json
-from sim.schema.executor import Executor
 from sim.schema.lifetime import end_with_parent
 from sim.schema.runfile import RunMetadata, Truth
 
-__all__ = ["CampaignEvent", "PacingError", "Planned", "Report", "RunEnded", "RunStarted",
-           "RunSummary", "Selection", "SelectionError", "paced", "run_campaign"]
+__all__ = ["CampaignEvent", "Elsewhere", "PacingError", "Planned", "Report", "RunEnded",
+           "RunStarted", "RunSummary", "Selection", "SelectionError", "paced", "run_campaign"]
 
 
 class PacingError(ValueError):
@@ -190,6 +189,11 @@ def make_backend(campaign: Campaign, run: PlannedRun) -> tuple[Backend, float]:
         args += ["--channels", table_json(extra)]
     return EmulatedBus(master, e.interface, campaign.bus_path, args), bus.cycle_s
 
+
+Elsewhere = Callable[[Campaign, CampaignFolder, list[PlannedRun], "Report", StopSignals],
+                    list["RunSummary"]]
+"""Runs a campaign's runs (given its folder, the runs to do, the report and the stop signals)
+somewhere else than this host's processes; returns a summary per run done."""
 
 SinkFactory = Callable[[PlannedRun, Path], Sequence[Sink]]
 """Builds the extra (lossy) sinks of a run (given the run and its file), e.g. the live view; must
@@ -337,7 +341,7 @@ def run_campaign(campaign: Campaign, *, out: Path | None, selection: Selection, 
                  realtime: bool | None, confirm: Callable[[str], bool], report: Report,
                  workers: int | None = None, sinks: SinkFactory | None = None,
                  stop: StopSignals | None = None,
-                 executor: Executor | None = None) -> list[RunSummary]:
+                 elsewhere: Elsewhere | None = None) -> list[RunSummary]:
     """Run the selected part of `campaign` into its folder; returns one summary per finished run.
 
     `confirm(instruction)` asks the operator to set a scenario up (real hardware only; False stops);
@@ -349,14 +353,14 @@ def run_campaign(campaign: Campaign, *, out: Path | None, selection: Selection, 
     Called from the main thread, it catches the stop signals into `stop` (new if None): every
     running run stops in order and no other starts (the summaries then fall short of the plan;
     `stop.signum` says which signal came). The folder is locked for the campaign
-    (`CampaignFolder.lock`: FolderError if another writer holds it). `executor` (a Dask
-    cluster's, simulated rig in virtual time only): the runs go to its workers
-    (`rig.campaign_cluster`), without `sinks`.
+    (`CampaignFolder.lock`: FolderError if another writer holds it). `elsewhere` (simulated
+    rig in virtual time only): runs the runs instead of this host's processes, without `sinks`
+    (`rig.campaign_cluster.on_cluster`: a Dask cluster's workers).
     """
     from rig.backends.emulated import emulated_link
 
     pace = paced(campaign, realtime)  # before anything starts
-    if executor is not None and (campaign.spec.rig.backend != "sim" or pace):
+    if elsewhere is not None and (campaign.spec.rig.backend != "sim" or pace):
         raise PacingError("a cluster takes simulated runs in virtual time only, got "
                           f"rig.backend {campaign.spec.rig.backend}"
                           f"{' in real time' if pace else ''}")
@@ -377,10 +381,8 @@ def run_campaign(campaign: Campaign, *, out: Path | None, selection: Selection, 
         report(Planned(todo))
         session = _Session(campaign, folder, pace, sinks)
         n = workers or os.cpu_count() or 1
-        if executor is not None:
-            from rig.campaign_cluster import run_on_cluster
-
-            summaries = run_on_cluster(campaign, folder, todo, report, stop, executor)
+        if elsewhere is not None:
+            summaries = elsewhere(campaign, folder, todo, report, stop)
         elif campaign.spec.rig.backend == "sim" and not pace and n > 1 and len(todo) > 1:
             summaries = _run_parallel(session, todo, report, n, stop, lock)
         else:

@@ -23,14 +23,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from analysis.dataset import is_complete
-from rig.campaign import Report, RunEnded, RunStarted, RunSummary, execute_run
+from rig.campaign import Elsewhere, Report, RunEnded, RunStarted, RunSummary, execute_run
 from rig.config import Campaign
 from rig.loop.signals import StopSignals
 from rig.loop.sinks import Cause
 from rig.manifest import CampaignFolder, PlannedRun
 from sim.schema.executor import Executor
 
-__all__ = ["GroupOutcome", "run_group_detached", "run_on_cluster"]
+__all__ = ["GroupOutcome", "on_cluster", "run_group_detached", "run_on_cluster"]
 
 
 @dataclass(frozen=True)
@@ -87,6 +87,14 @@ def run_on_cluster(campaign: Campaign, folder: CampaignFolder, todo: list[Planne
             summaries.append(summary)
             report(RunEnded(summary))
     return summaries
+
+
+def on_cluster(executor: Executor) -> Elsewhere:
+    """`run_campaign`'s `elsewhere`: the runs as tasks of `executor` (`run_on_cluster`)."""
+    def run(campaign: Campaign, folder: CampaignFolder, todo: list[PlannedRun], report: Report,
+            stop: StopSignals) -> list[RunSummary]:
+        return run_on_cluster(campaign, folder, todo, report, stop, executor)
+    return run
 
 
 def _profile(folder: CampaignFolder, run: PlannedRun) -> bytes | None:

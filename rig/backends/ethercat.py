@@ -150,17 +150,25 @@ def _open_master(interface: str) -> object:
     return master
 
 
-def _read_bus(master: object) -> list[FoundSlave]:
-    """`config_init` (the slaves to PRE_OP), read again when a frame of it was lost, up to
-    `_IDENTITY_ATTEMPTS` times: SOEM counts the slaves with one broadcast read that it resends
-    for 20 ms (no reply -> no slave), and reads each slave's name from its EEPROM with a short
-    timeout (timed out -> an empty name). A bus still empty after the last attempt gives []."""
+def _read_bus(master: object, expected: Sequence[str] | None = None) -> list[FoundSlave]:
+    """`config_init` (the slaves to PRE_OP), read again, up to `_IDENTITY_ATTEMPTS` times, until
+    the slaves read are the `expected` names or two reads agree: SOEM counts the slaves with one
+    broadcast read that it resends for 20 ms (no reply -> no slave), and reads each name from its
+    EEPROM 8 bytes at a time with a short timeout (a read timed out -> the name cut or empty: on
+    a stalled host "EL3356-0010" came back as "EL3356-001"), so a mismatch is reported only once
+    read twice alike. A bus still empty after the last attempt gives []."""
     found: list[FoundSlave] = []
+    previous: list[tuple] | None = None
     for _ in range(_IDENTITY_ATTEMPTS):
         n = master.config_init()
         found = _found(master) if n > 0 else []
-        if found and all(f.name for f in found):
+        if not (found and all(f.name for f in found)):
+            continue
+        names = [f.name for f in found]
+        identity = [(f.position, f.name, f.vendor_id, f.product_code, f.revision) for f in found]
+        if (expected is not None and names == list(expected)) or identity == previous:
             break
+        previous = identity
     return found
 
 
@@ -228,7 +236,7 @@ class EthercatBackend:
         import pysoem
 
         cfg = self.config
-        found = _read_bus(master)
+        found = _read_bus(master, [s.name for s in cfg.slaves])
         problems = compare_slaves(cfg.slaves, found)
         if problems:
             raise BusMismatch(self.interface, problems)

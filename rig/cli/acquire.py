@@ -23,12 +23,11 @@ import typer
 from rig.cli.common import ClusterOption, MultiValueCommand, fail, input_errors, new_file
 
 if TYPE_CHECKING:
-    from rig.campaign import CampaignEvent, RunSummary
+    from rig.campaign import CampaignEvent, Elsewhere, RunSummary
     from rig.config import Campaign
     from rig.loop.signals import StopSignals
     from rig.manifest import PlannedRun
     from rig.run_progress import RunProgress
-    from sim.schema.executor import Executor
 
 __all__ = ["acquire"]
 
@@ -181,16 +180,18 @@ def _check_calibrations(campaign_file: Path, campaign: Campaign, strict: bool) -
 
 
 @contextlib.contextmanager
-def _cluster(address: str | None) -> Iterator[Executor | None]:
-    """The Dask cluster of `--cluster` (its client closed at the end), else None: local."""
+def _cluster(address: str | None) -> Iterator[Elsewhere | None]:
+    """The runs on the Dask cluster of `--cluster` (its client closed at the end), else None:
+    this host's processes."""
     if not address:
         yield None
         return
+    from rig.campaign_cluster import on_cluster
     from sim.schema.executor import connect
 
     executor = connect(address)
     try:
-        yield executor
+        yield on_cluster(executor)
     finally:
         executor.client.close()
 
@@ -265,11 +266,11 @@ def acquire(
                           rrd=rrd, serve=serve, bind=bind)
         try:
             with live_factory(live, campaign.spec.name, campaign.spec.chirp.total_s) as sinks, \
-                    _cluster(cluster) as executor:
+                    _cluster(cluster) as elsewhere:
                 summaries = run_campaign(campaign, out=out, selection=selection, resume=resume,
                                          realtime=realtime, confirm=_confirm(yes),
                                          report=progress, workers=workers, sinks=sinks,
-                                         stop=stop, executor=executor)
+                                         stop=stop, elsewhere=elsewhere)
         except KeyboardInterrupt:   # before the campaign caught the signals, or after
             progress.close()
             typer.echo("stopped by Ctrl-C; continue with --resume", err=True)

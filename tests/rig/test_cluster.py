@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
+from rig.campaign_cluster import on_cluster
 from rig.cli.app import app
 from rig.cli.common import EXIT_INPUT, task_progress
 from rig.config import load_campaign
@@ -294,7 +295,7 @@ def test_a_worker_killed_mid_acquisition_leaves_the_runs_unchanged(sim_campaign,
 
         try:
             summaries = run_campaign(campaign, out=tmp_path / "remote", report=kill_one,
-                                     executor=executor, **common)
+                                     elsewhere=on_cluster(executor), **common)
         finally:
             executor.client.close()
         assert workers[0].wait(timeout=20) == -signal.SIGKILL
@@ -320,8 +321,8 @@ def test_a_stop_cancels_the_groups_not_done_and_resume_completes_them(
     try:
         summaries = run_campaign(load_campaign(path), out=tmp_path / "out",
                                  selection=Selection(), resume=False, realtime=False,
-                                 confirm=lambda _: True, report=ctrl_c, executor=executor,
-                                 stop=stop)
+                                 confirm=lambda _: True, report=ctrl_c,
+                                 elsewhere=on_cluster(executor), stop=stop)
     finally:
         executor.client.close()
     first = _runs(tmp_path / "out")
