@@ -16,16 +16,14 @@ from collections.abc import Callable, Iterable
 from rig.backends.base import BackendError
 from sim.schema.bus import (
     CoeWrite,
-    Offsets,
     SignalSpec,
     SlaveSpec,
     dac_safe_state_objects,
     parse_object,
-    pdo_offsets,
 )
 
-__all__ = ["ATTEMPTS", "EL41X2", "dac_safe_state", "image_mismatch", "read_entries",
-           "read_mapping", "record", "startup_hook"]
+__all__ = ["ATTEMPTS", "EL41X2", "Entries", "dac_safe_state", "image_mismatch", "read_entries",
+           "record", "startup_hook"]
 
 ATTEMPTS = 3
 EL41X2 = re.compile(r"^EL41\d2(-\d{4})?$")
@@ -62,13 +60,11 @@ def _slave_text(interface: str, position: int, name: str) -> str:
     return f"EtherCAT on {interface}: slave {position + 1} ({name})"
 
 
-def read_mapping(slave: object, output: bool) -> Offsets:
-    """Where each object sits in the slave's output (0x1C12) or input (0x1C13) image, read over
-    CoE as SOEM's `ecx_readPDOmap` reads it: `ATTEMPTS` tries, then the last error."""
-    return pdo_offsets(read_entries(slave, output))
+Entries = list[tuple[int, int, int]]
+"""A PDO mapping as (index, subindex, bits) in image order (`read_entries`)."""
 
 
-def read_entries(slave: object, output: bool) -> list[tuple[int, int, int]]:
+def read_entries(slave: object, output: bool) -> Entries:
     """The (index, subindex, bits) of every entry the slave's assigned output (0x1C12) or input
     (0x1C13) PDOs map, in image order, read over CoE: `ATTEMPTS` tries, then the last error."""
     assign = 0x1C12 if output else 0x1C13
@@ -89,16 +85,18 @@ def read_entries(slave: object, output: bool) -> list[tuple[int, int, int]]:
     raise AssertionError("unreachable")
 
 
-def image_mismatch(slaves: list, positions: Iterable[int]) -> str:
+def image_mismatch(slaves: list, positions: Iterable[int],
+                   entries: Callable[[int, bool], Entries]) -> str:
     """"" if the process images SOEM sized (`config_map`) of the CoE slaves at `positions`
-    (0-based) hold the PDOs their CoE assignments map, else what differs. SOEM reads each
+    (0-based) hold the PDOs their CoE assignments map (`entries(position, output)`: the
+    mapping as the master read it), else what differs. SOEM reads each
     mapping once; when a mailbox reply is lost (a host stalled past SOEM's mailbox timeout) it
     sizes an image short, which the slave then refuses on its way to SAFE_OP (AL 0x001D or
     0x001E)."""
     for position in sorted(positions):
         slave = slaves[position]
         for output, image in ((True, slave.output), (False, slave.input)):
-            bits = sum(b for _, _, b in read_entries(slave, output))
+            bits = sum(b for _, _, b in entries(position, output))
             if (bits + 7) // 8 != len(image):
                 return (f"slave {position + 1} ({slave.name}): SOEM sized its "
                         f"{'output' if output else 'input'} image {len(image)} bytes, its CoE "

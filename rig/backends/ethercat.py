@@ -42,7 +42,15 @@ from rig.backends import coe
 from rig.backends.base import BackendError, BackendInfo, BusStats, Sample
 from rig.backends.bus_check import FoundSlave, compare_slaves
 from rig.backends.soem_socket import new_ethercat_sockets, set_nonblocking
-from sim.schema.bus import BusConfig, CoeWrite, Offsets, SignalSpec, StatusBit, fixed_outputs
+from sim.schema.bus import (
+    BusConfig,
+    CoeWrite,
+    Offsets,
+    SignalSpec,
+    StatusBit,
+    fixed_outputs,
+    pdo_offsets,
+)
 from sim.schema.ethercat import INIT, OP, state_text
 
 __all__ = ["BusMismatch", "BusStats", "EthercatBackend", "scan"]
@@ -247,14 +255,15 @@ class EthercatBackend:
                                                                 slaves[position], position, spec)
         io_bytes = master.config_map()
         recorded = coe.record(self.interface, slaves, cfg.slaves)
-        self._mappings: dict[tuple[int, bool], Offsets] = {}
+        self._mappings: dict[tuple[int, bool], coe.Entries] = {}
         self._force, self._disp, self._drive = (
             self._signal(slaves, key, output=key == "drive")
             for key in ("force", "displacement", "drive"))
         self._inputs = [self._signal(slaves, key, output=False) for key in self.responses]
         coe_slaves = {i for i, _ in self._mappings} | {
             i for i, spec in enumerate(cfg.slaves) if spec.startup or spec.record or spec.outputs}
-        mismatch = coe.image_mismatch(slaves, coe_slaves)
+        mismatch = coe.image_mismatch(slaves, coe_slaves,
+                                      lambda i, output: self._entries(slaves, i, output))
         if mismatch:
             raise _ImageMismatch(mismatch)
         dac = cfg.slave_index(cfg.signals.drive.slave)
@@ -298,16 +307,20 @@ class EthercatBackend:
                      "dac_safe_state": safe_state},
             drive_limit_v=cfg.drive_limit_v())
 
-    def _mapping(self, slaves: list, index: int, output: bool) -> Offsets:
-        """The mapping of slave `index` (0-based), read once (`_read_mapping`)."""
+    def _entries(self, slaves: list, index: int, output: bool) -> coe.Entries:
+        """The PDO mapping of slave `index` (0-based) over CoE, read once per bring-up."""
         key = (index, output)
         if key not in self._mappings:
             try:
-                self._mappings[key] = coe.read_mapping(slaves[index], output)
+                self._mappings[key] = coe.read_entries(slaves[index], output)
             except BackendError as exc:
                 raise BackendError(f"EtherCAT on {self.interface}: slave {index + 1}: "
                                    f"{exc}") from None
         return self._mappings[key]
+
+    def _mapping(self, slaves: list, index: int, output: bool) -> Offsets:
+        """Where each object sits in slave `index`'s image (`_entries`)."""
+        return pdo_offsets(self._entries(slaves, index, output))
 
     def _signal(self, slaves: list, key: str, *, output: bool) -> _Signal:
         """Signal `key` placed in its slave's image: by its object in the mapping read over CoE,
