@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from sim.schema.channels import Channel, column, responses
+from sim.schema.channels import Channel, column, per_newton, responses
 
 __all__ = ["frf_unit", "primary", "select"]
 
@@ -26,8 +26,7 @@ def primary(channels: Sequence[Channel]) -> Channel | None:
 
 def frf_unit(channel: Channel) -> str:
     """The unit of the channel's FRF against the force: `m/N`, `(m/s)/N`, `(m/s^2)/N`, `V/N`."""
-    unit = channel.si_unit
-    return f"{unit}/N" if "/" not in unit else f"({unit})/N"
+    return per_newton(channel.si_unit)
 
 
 def select(channels: Sequence[Channel], names: Sequence[str] | None) -> list[Channel]:

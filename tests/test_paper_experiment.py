@@ -21,6 +21,8 @@ from rig.config import load_campaign
 
 ROOT = Path(__file__).parents[1]
 LEVELS_N = [1.0, 5.0, 13.0]
+
+pytestmark = pytest.mark.xdist_group("paper")  # one worker acquires the module's campaign, once
 REPETITIONS = 3
 
 

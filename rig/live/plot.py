@@ -23,7 +23,8 @@ import numpy as np
 import rerun as rr
 from numpy.typing import NDArray
 
-__all__ = ["PLOT_W", "QUANTITIES", "Frame", "Quantity", "axes", "bounds", "legend", "strips"]
+__all__ = ["MAGNITUDE_OF", "PLOT_W", "QUANTITIES", "Frame", "Quantity", "axes", "bounds", "legend",
+           "strips"]
 
 PLOT_W = 1000.0  # width of the plot area, plot units
 _GRID = (70, 70, 70)
@@ -47,7 +48,18 @@ QUANTITIES: dict[str, Quantity] = {
     "magnitude_db": Quantity(3.0, (-160.0, -40.0), 20.0, "{:.0f}"),  # dB re 1 m/N
     "phase_deg": Quantity(1.0, (-180.0, 180.0), 90.0, "{:.0f}"),     # deg
     "coherence": Quantity(360.0, (0.0, 1.0), 0.25, "{:.2f}"),        # 1
+    # a response channel's FRF against the force, by the channel's quantity: 120 dB spans about
+    # the 35 kg driven point's (|H| ~ 1/(m w^2) x w^n) and a light part's resonance
+    "velocity_db": Quantity(3.0, (-130.0, -10.0), 20.0, "{:.0f}"),      # dB re 1 (m/s)/N
+    "acceleration_db": Quantity(3.0, (-100.0, 20.0), 20.0, "{:.0f}"),   # dB re 1 (m/s^2)/N
+    "voltage_db": Quantity(3.0, (-100.0, 20.0), 20.0, "{:.0f}"),        # dB re 1 V/N
+    "force_db": Quantity(3.0, (-60.0, 60.0), 20.0, "{:.0f}"),           # dB re 1 N/N
 }
+
+MAGNITUDE_OF: dict[str, str] = {"displacement": "magnitude_db", "velocity": "velocity_db",
+                                "acceleration": "acceleration_db", "voltage": "voltage_db",
+                                "force": "force_db"}
+"""The y quantity of the FRF magnitude of a response channel of each quantity (`sim.schema`)."""
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from analysis.dataset import Run, RunFileError, read_run
 from rig.live.stream import Streamer
-from rig.live.wire import LiveTarget, RunLabel, campaign_facts
+from rig.live.wire import LiveTarget, RunLabel, campaign_facts, live_responses
 from rig.stimulus.excitation import ChirpConfig
 from sim.schema.configfile import ConfigError, parse_data
 from sim.schema.runfile import run_files
@@ -62,10 +62,12 @@ def replay(paths: Sequence[Path], target: LiveTarget) -> int:
     rows = 0
     for path in paths:
         run = read_run(path)
-        view = Streamer(target, label_of(run))
+        responses = live_responses(run.channels)
+        view = Streamer(target, label_of(run), responses=responses)
         view.open(run.cycle_s, f"replay of {path} ({run.start.get('backend_kind', '?')} "
                                f"backend, {run.start.get('start_time_utc', '?')})")
-        columns = [run.columns.index(c) for c in _loop_columns()]
+        columns = [run.columns.index(c) for c in
+                   (*_loop_columns(), *(r.column for r in responses))]
         samples = run.samples[:, columns]
         for start in range(0, len(samples), BLOCK_ROWS):
             view.consume(samples[start:start + BLOCK_ROWS])

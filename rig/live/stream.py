@@ -7,14 +7,17 @@ child process of the acquisition (`python -m rig.live.stream FD`, started by
 `rig.live.view.LiveView`),
 so that none of this work holds the loop's interpreter, and in process for replays.
 
-The child reads frames from the socket FD: `o` + JSON {target, label, cycle_s, text} opens (the
-child answers one byte `k` once its stream is open), `r` + float64 rows (the width of
-`rig.loop.channels`) streams, `c` + JSON {status, text} closes; it exits after the close or when the
-socket closes. A reader thread (at the acquisition's priority) takes the frames off the socket as
-they come, so that the sink thread's write seldom waits; the streaming thread (niced) takes every
-block that has arrived at once, and if it falls more than `MAX_PENDING_ROWS` behind (virtual time),
-the oldest blocks are dropped here, counted and said in the events, instead of the ring
-overtaking the sink thread.
+The child reads frames from the socket FD: `o` + JSON {target, label, cycle_s, text, responses}
+opens (the child answers one byte `k` once its stream is open), `r` + float64 rows (the columns of
+`rig.loop.channels`, then one per response channel of the table) streams, `c` + JSON {status, text}
+closes; it exits after the close or when the socket closes. A reader thread (at the acquisition's
+priority) takes the frames off the socket as they come, so that the sink thread's write seldom
+waits; the streaming thread (niced) takes every block that has arrived at once, and if it falls
+more than `MAX_PENDING_ROWS` behind (virtual time), the oldest blocks are dropped here, counted and
+said in the events, instead of the ring overtaking the sink thread.
+
+A table's response channels (`rig.live.wire.LiveResponse`) are streamed as signals too, and their
+Welch FRFs against the force and coherences drawn at the run's end.
 
 The Welch FRF at the run's end is computed from the run's HDF5 file (`RunLabel.run_file`), which
 the recorder has closed by then (`rig.loop.cycle.run_once` ends the recorder before the other
@@ -48,14 +51,23 @@ from rig.live.blueprint import (
     entity_path,
     level_color,
     reference_path,
+    response_frf_path,
+    response_path,
     run_path,
 )
 from rig.live.frf import LiveFrf
-from rig.live.plot import Frame, axes, legend, strips
-from rig.live.wire import FLUSH_TIMEOUT_S, LiveTarget, RunLabel, reachable, read_frame
+from rig.live.plot import MAGNITUDE_OF, Frame, axes, legend, strips
+from rig.live.wire import (
+    FLUSH_TIMEOUT_S,
+    LiveResponse,
+    LiveTarget,
+    RunLabel,
+    reachable,
+    read_frame,
+)
 from rig.loop.channels import CHANNELS, COLUMN
 
-__all__ = ["CHECK_S", "MAX_PENDING_ROWS", "Streamer", "serve", "welch_frf"]
+__all__ = ["CHECK_S", "MAX_PENDING_ROWS", "Streamer", "serve", "welch_frf", "welch_frfs"]
 
 _log = logging.getLogger("rig.live")
 _T, _DRIVE, _FORCE, _DISP, _FREQ, _PHASE, _TARGET, _AMP, _OK = (
@@ -80,13 +92,15 @@ def _db(values: np.ndarray) -> np.ndarray:
 
 class Streamer:
     """Streams one run to `target`: `open(cycle_s, text)`, `consume(rows)` block by block (rows x
-    channels of `rig.loop.channels`), `close(status, text)`. Used in the live view's child process
-    and, in process, by the replay of run files (`rig.live.replay`)."""
+    channels of `rig.loop.channels`, then one column per response of `responses`),
+    `close(status, text)`. Used in the live view's child process and, in process, by the replay
+    of run files (`rig.live.replay`)."""
 
     def __init__(self, target: LiveTarget, label: RunLabel, *, frf_step_hz: float = 0.05,
-                 frf_periods: int = 2) -> None:
+                 frf_periods: int = 2, responses: tuple[LiveResponse, ...] = ()) -> None:
         self.target = target
         self.label = label
+        self.responses = responses
         self.path = run_path(label.run_id)
         self.rows = 0             # rows streamed
         self.missed = 0           # rows the lossy reader did not get
@@ -116,7 +130,8 @@ class Streamer:
         stream = rr.RecordingStream(self.target.application_id,
                                     recording_id=self.target.recording_id, send_properties=False)
         stream.set_sinks(rr.GrpcSink(self.target.url))
-        stream.send_blueprint(blueprint(self.label.run_id), make_active=True, make_default=True)
+        stream.send_blueprint(blueprint(self.label.run_id, self.responses), make_active=True,
+                              make_default=True)
         self._stream = stream
         self._next_check = time.monotonic() + CHECK_S
         level = (f", level {self.label.level_index} ({self.label.level_n:g} N)"
@@ -195,6 +210,12 @@ class Streamer:
             keep = rows[:, col] > 0
             if keep.any():
                 self._send(entity, times[keep], rr.Scalars.columns(scalars=_db(rows[keep, col])))
+        assert self._stream is not None
+        for i, response in enumerate(self.responses):
+            self._stream.send_columns(response_path(response.name, self.label.run_id),
+                                      indexes=[rr.TimeColumn(TIMELINE, duration=times)],
+                                      columns=rr.Scalars.columns(
+                                          scalars=rows[:, len(CHANNELS) + i]))
 
     def _faults(self, rows: np.ndarray, t: np.ndarray) -> None:
         bad = rows[:, _OK] == 0
@@ -235,8 +256,9 @@ class Streamer:
         if not self.label.run_file:
             self._event(t_end, "no Welch FRF here: no run file given", "WARN")
             return
+        columns = ["displacement_m", *(r.column for r in self.responses)]
         try:
-            est = welch_frf(self.label.run_file)
+            est, *others = welch_frfs(self.label.run_file, columns).values()
         except (FrfError, RunFileError, OSError) as exc:
             self._event(t_end, f"no Welch FRF for this run: {exc}", "WARN")
             return
@@ -244,6 +266,11 @@ class Streamer:
         self._curve("welch_phase", "phase_deg", est.f_hz, np.degrees(np.angle(est.h)),
                     static=True)
         self._curve("welch_coherence", "coherence", est.f_hz, est.coherence, static=True)
+        for response, other in zip(self.responses, others, strict=True):
+            self._curve(response_frf_path(response.name, "magnitude_db", self.label.run_id),
+                        MAGNITUDE_OF[response.quantity], other.f_hz, _db(other.h), static=True)
+            self._curve(response_frf_path(response.name, "coherence", self.label.run_id),
+                        "coherence", other.f_hz, other.coherence, static=True)
         label = self.label
         if label.scenario == label.reference and label.repetition >= label.repetitions > 0:
             self._reference_mean(t_end, est)
@@ -277,9 +304,10 @@ class Streamer:
     def _curve(self, key: str, quantity: str, f_hz: np.ndarray, values: np.ndarray, *,
                static: bool) -> None:
         """A curve (or a new piece of one) in the run's colour, with the plot's axes and the
-        run's legend entry the first time (`rig.live.plot`)."""
+        run's legend entry the first time (`rig.live.plot`); `key` of `ENTITIES` or an entity
+        path."""
         assert self._stream is not None
-        entity = entity_path(key, self.label.run_id)
+        entity = entity_path(key, self.label.run_id) if "/" not in key else key
         color = level_color(self.label.level_index)
         pieces = strips(self._frame, quantity, f_hz, values)
         if pieces:
@@ -299,18 +327,24 @@ class Streamer:
 
 
 def welch_frf(run_file: str | Path) -> FrfEstimate:
-    """Welch H1 of a run file (`analysis.frf`): force to displacement over the chirp's band,
-    0.05 Hz bins, coarser for runs shorter than 80 s so that at least 7 segments fit."""
+    """Welch H1 of a run file: force to displacement (`welch_frfs`)."""
+    return welch_frfs(run_file, ["displacement_m"])["displacement_m"]
+
+
+def welch_frfs(run_file: str | Path, columns: list[str]) -> dict[str, FrfEstimate]:
+    """Welch H1 of a run file (`analysis.frf`): force to each of `columns` (SI) over the chirp's
+    band, 0.05 Hz bins, coarser for runs shorter than 80 s so that at least 7 segments fit."""
     run = read_run(run_file)
     fs = 1.0 / run.cycle_s
-    freq, force, disp = (np.ascontiguousarray(run.column(c))
-                         for c in ("chirp_freq_hz", "force_n", "displacement_m"))
+    freq, force = (np.ascontiguousarray(run.column(c)) for c in ("chirp_freq_hz", "force_n"))
+    responses = {c: np.ascontiguousarray(run.column(c)) for c in columns}
     del run  # the other columns: less memory at the peak of the FRF's
     if len(freq) == 0:
         raise FrfError(f"{run_file}: no rows")
     band = (max(float(freq.min()), 0.0), min(float(freq.max()), fs / 2))
-    return frf_with_coherence(force, disp, fs, band_hz=band,
-                              resolution_hz=max(DEFAULT_RESOLUTION_HZ, 4.0 / (len(freq) / fs)))
+    resolution_hz = max(DEFAULT_RESOLUTION_HZ, 4.0 / (len(freq) / fs))
+    return {c: frf_with_coherence(force, x, fs, band_hz=band, resolution_hz=resolution_hz)
+            for c, x in responses.items()}
 
 
 class _Inbox:
@@ -324,9 +358,8 @@ class _Inbox:
         self._rows = 0
         self._ready = threading.Condition()
 
-    def read_from(self, sock: socket.socket) -> None:
-        """The reader thread: row frames in until the close frame or EOF."""
-        width = len(CHANNELS)
+    def read_from(self, sock: socket.socket, width: int) -> None:
+        """The reader thread: row frames (`width` columns) in until the close frame or EOF."""
         closing = {"status": "incomplete", "text": "the acquisition process closed the live view"}
         try:
             while (frame := read_frame(sock)) is not None:
@@ -370,10 +403,12 @@ def serve(sock: socket.socket, *, max_pending_rows: int = MAX_PENDING_ROWS) -> N
     if frame is None or frame[0] != b"o":
         return
     msg = json.loads(frame[1])
-    streamer = Streamer(LiveTarget(**msg["target"]), RunLabel(**msg["label"]))
+    responses = tuple(LiveResponse(**r) for r in msg.get("responses", ()))
+    streamer = Streamer(LiveTarget(**msg["target"]), RunLabel(**msg["label"]),
+                        responses=responses)
     inbox = _Inbox(max_pending_rows)
-    reader = threading.Thread(target=inbox.read_from, args=(sock,), name="live-reader",
-                              daemon=True)
+    reader = threading.Thread(target=inbox.read_from, args=(sock, len(CHANNELS) + len(responses)),
+                              name="live-reader", daemon=True)
     reader.start()  # before os.nice: this thread keeps the acquisition's priority
     os.nice(10)     # this thread (Linux: per thread) and rerun's threads, started from it
     streamer.open(msg["cycle_s"], msg["text"])

@@ -45,10 +45,11 @@ from rig.live.wire import (
     LiveTarget,
     RunLabel,
     campaign_facts,
+    live_responses,
     open_message,
     write_frame,
 )
-from rig.loop.channels import CHANNELS, COLUMN
+from rig.loop.channels import COLUMN
 from sim.schema.configfile import ConfigError, parse_data
 
 if TYPE_CHECKING:
@@ -138,7 +139,8 @@ class LiveView:
         self._sock = ours
         if self._send(b"o", open_message(self.target, self.label, self._cycle_s,
                                          f"{start.backend.kind} backend "
-                                         f"({start.backend.description}), {mode}")):
+                                         f"({start.backend.description}), {mode}",
+                                         live_responses(start.table))):
             self._wait_ready()
 
     def _wait_ready(self) -> None:
@@ -164,8 +166,7 @@ class LiveView:
         first = round(rows[0, _T] / self._cycle_s)
         self.missed += max(first - self._next_row, 0)
         self._next_row = first + len(rows)
-        # the loop's columns (the view shows them; a table's extra channels are not streamed)
-        if self._send(b"r", np.ascontiguousarray(rows[:, :len(CHANNELS)], dtype=np.float64)):
+        if self._send(b"r", np.ascontiguousarray(rows, dtype=np.float64)):
             self.rows += len(rows)
 
     def flush(self) -> None:

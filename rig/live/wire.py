@@ -10,12 +10,16 @@ import json
 import math
 import socket
 import struct
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 from urllib.parse import urlparse
 
-__all__ = ["FLUSH_TIMEOUT_S", "LiveTarget", "RunLabel", "campaign_facts", "open_message",
-           "reachable", "read_frame", "write_frame"]
+from rig.loop.channels import extra_channels
+from sim.schema.channels import Channel, column, per_newton
+
+__all__ = ["FLUSH_TIMEOUT_S", "LiveResponse", "LiveTarget", "RunLabel", "campaign_facts",
+           "live_responses", "open_message", "reachable", "read_frame", "write_frame"]
 
 FLUSH_TIMEOUT_S = 5.0  # the wait for the last data at the end of a run, s
 _HEADER = struct.Struct("<cQ")  # frame kind, payload length
@@ -58,6 +62,28 @@ class RunLabel:
         """The repetition of a campaign run id (`rep03`: 3); 0 for another id."""
         last = self.run_id.rsplit("/", 1)[-1]
         return int(last[3:]) if last.startswith("rep") and last[3:].isdigit() else 0
+
+
+@dataclass(frozen=True)
+class LiveResponse:
+    """A response channel of the channel table with a column of its own (after the loop's columns
+    in every row): name, quantity, SI unit and run-file column (`sim.schema.channels`)."""
+
+    name: str
+    quantity: str
+    unit: str
+    column: str
+
+    @property
+    def frf_unit(self) -> str:
+        """The unit of its FRF against the force: `m/N`, `(m/s^2)/N`."""
+        return per_newton(self.unit)
+
+
+def live_responses(table: Sequence[Channel]) -> tuple[LiveResponse, ...]:
+    """The response channels of a channel table with columns of their own, in column order."""
+    return tuple(LiveResponse(c.name, c.quantity, c.si_unit, column(c))
+                 for c in extra_channels(table))
 
 
 def campaign_facts(config: object) -> dict[str, Any]:
@@ -125,7 +151,9 @@ def _read_exactly(sock: socket.socket, size: int) -> bytearray | None:
     return buffer
 
 
-def open_message(target: LiveTarget, label: RunLabel, cycle_s: float, text: str) -> bytes:
-    """The payload of the `o` frame."""
+def open_message(target: LiveTarget, label: RunLabel, cycle_s: float, text: str,
+                 responses: tuple[LiveResponse, ...] = ()) -> bytes:
+    """The payload of the `o` frame; the rows that follow have the loop's columns, then one per
+    response in `responses`."""
     return json.dumps({"target": asdict(target), "label": asdict(label), "cycle_s": cycle_s,
-                       "text": text}).encode()
+                       "text": text, "responses": [asdict(r) for r in responses]}).encode()

@@ -33,8 +33,8 @@ from pydantic import Field, model_validator
 from sim.schema.configfile import KeyProblems, StrictModel
 
 __all__ = ["DEFAULT_TABLE", "INPUTS_SIM", "SI_UNITS", "UNITS", "Calibration", "Channel",
-           "Quantity", "Sensitivity", "Sensor", "column", "responses", "table_from_json",
-           "table_json", "validate_table"]
+           "Quantity", "Sensitivity", "Sensor", "column", "per_newton", "responses",
+           "table_from_json", "table_json", "validate_table"]
 
 Quantity = Literal["force", "displacement", "velocity", "acceleration", "voltage"]
 SI_UNITS: dict[str, str] = {"force": "N", "displacement": "m", "velocity": "m/s",
@@ -168,6 +168,11 @@ def column(channel: Channel) -> str:
     if channel.input == "encoder":
         return "displacement_m"
     return f"ch_{channel.name}"
+
+
+def per_newton(unit: str) -> str:
+    """The unit of an FRF of a quantity in `unit` against a force: `m/N`, `(m/s^2)/N`."""
+    return f"{unit}/N" if "/" not in unit else f"({unit})/N"
 
 
 def responses(channels: Sequence[Channel]) -> list[Channel]:

@@ -388,15 +388,18 @@ def test_a_response_channel_on_an_el3102_input_has_the_in_process_frf(tmp_path, 
     over = _campaign(tmp_path, _emulated_rig(master, emulator, bus), duration_s=DURATION_S,
                      scenarios=TWO_SCENARIOS)
     over.path.write_text(over.path.read_text() + TABLE.format(tip="tip"))
+    # the damaged scenario only (the bar's own motion; the bolted bar moves with the pan head)
     res = subprocess.run([sys.executable, "-m", "rig", "acquire", str(over.path), "--yes",
-                          "--no-view", "--out", str(tmp_path / "bus")],
+                          "--no-view", "--scenario", "bolt-removed",
+                          "--out", str(tmp_path / "bus")],
                          cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stdout + res.stderr
     sim = _campaign(tmp_path, f"{{backend: sim, plant: {PLANT}, seed: {SEED}}}",
                     duration_s=DURATION_S, scenarios=TWO_SCENARIOS)
     sim.path.write_text(sim.path.read_text() + TABLE.format(tip="model"))
-    run_campaign(load_campaign(sim.path), out=tmp_path / "sim", selection=Selection(),
-                 resume=False, realtime=False, confirm=lambda _: True, report=lambda _: None)
+    run_campaign(load_campaign(sim.path), out=tmp_path / "sim",
+                 selection=Selection(scenarios=["bolt-removed"]), resume=False, realtime=False,
+                 confirm=lambda _: True, report=lambda _: None)
     run = "runs/bolt-removed/L1-7N/rep01.h5"
     over_bus, twin = read_run(tmp_path / "bus" / run), read_run(tmp_path / "sim" / run)
     assert over_bus.end_status == "complete" and over_bus.stop["bad_cycles"] == 0

@@ -33,6 +33,8 @@ from rig.recorder import Recorder
 from rig.stimulus.excitation import ChirpConfig, ControlConfig, Excitation
 from rig.testing.fakes import LinearBackend
 
+pytestmark = pytest.mark.xdist_group("live-rrd")  # one worker records the module's run, once
+
 LIMITS = Limits(max_force_n=50.0, max_displacement_m=0.1, max_drive_v=5.0,
                 max_drive_slew_v_per_s=1e4)
 COMPLIANCE = 1e-4  # m/N of the linear fake: its transmissibility, exactly
