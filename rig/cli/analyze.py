@@ -226,13 +226,13 @@ def _write(result: StudyResult, comparison: PlanComparison | None, out: Path,
         write_json(result, exports.json, comparison)
         written.append(exports.json)
     if exports.uff is not None:
-        from analysis.uff import write_uff
+        from analysis.uff import write_uff_channels
 
         used = [r for r in result.runs if r.used]
         estimator = next((r.estimate.estimator for r in used if r.estimate), "H1")
-        write_uff(exports.uff, result.levels, estimator=estimator,
-                  runs=used if exports.per_run else (),
-                  campaign=next((r.campaign for r in used if r.campaign), ""))
+        write_uff_channels(exports.uff, result.channel_levels, used[0].channels,
+                           estimator=estimator, runs=used if exports.per_run else (),
+                           campaign=next((r.campaign for r in used if r.campaign), ""))
         written.append(exports.uff)
     if exports.mat is not None:
         from analysis.export import write_mat

@@ -9,6 +9,7 @@ nothing else.
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
@@ -123,6 +124,45 @@ def test_the_uff_export_writes_each_channel_s_node_direction_and_units(
     tip = next(s for s in sets if s["rsp_node"] == 2 and s["load_case_id"] == case)
     np.testing.assert_allclose(tip["data"], result.channel_levels["tip"]["crack"][5.0].mean,
                                rtol=1e-6)
+
+
+def test_rig_analyze_exports_every_channel_to_uff_mat_and_csv(campaign: Path,
+                                                              result: StudyResult,
+                                                              tmp_path: Path) -> None:
+    """`--uff --per-run --mat --tables`: each response channel's FRFs with its node, direction
+    and unit, read back with pyuff, scipy and the csv module."""
+    import pyuff
+    from scipy.io import loadmat
+
+    from rig.cli.app import app
+
+    out = CliRunner().invoke(app, ["analyze", str(campaign), "--out", str(tmp_path / "a"),
+                                   "--uff", str(tmp_path / "f.uff"), "--per-run",
+                                   "--mat", str(tmp_path / "f.mat"),
+                                   "--tables", str(tmp_path / "t")])
+    assert out.exit_code == 0, out.output
+    sets = pyuff.UFF(str(tmp_path / "f.uff")).read_sets()
+    frfs = [s for s in sets if s["func_type"] == 4 and s["ver_num"] == 0]
+    assert {(s["rsp_node"], s["rsp_dir"]) for s in frfs} == {(1, 3), (2, 3), (3, -2), (4, 1)}
+    per_run = [s for s in sets if s["func_type"] == 4 and s["ver_num"] > 0]
+    assert len(per_run) == 4 * 2 * 4  # responses x scenarios x repetitions
+    mat = loadmat(tmp_path / "f.mat", squeeze_me=True, simplify_cells=True)
+    got = {(f["response"], f["frf_unit"], f["scenario"]): f["h"] for f in mat["frfs"]}
+    assert set(got) == {(r, u, s) for r, u in (("displacement", "m/N"), ("tip", "m/N"),
+                                              ("mid", "(m/s)/N"), ("far", "(m/s^2)/N"))
+                        for s in ("safe", "crack")}
+    np.testing.assert_array_equal(got[("far", "(m/s^2)/N", "crack")],
+                                  result.channel_levels["far"]["crack"][5.0].mean)
+    assert {d["response"] for d in mat["detections"]} == {"displacement", "tip", "mid", "far"}
+    with (tmp_path / "t" / "frfs.csv").open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    tip = [r for r in rows if (r["response"], r["scenario"]) == ("tip", "crack")]
+    np.testing.assert_array_equal([float(r["h_real"]) + 1j * float(r["h_imag"]) for r in tip],
+                                  result.channel_levels["tip"]["crack"][5.0].mean)
+    with (tmp_path / "t" / "detections.csv").open(newline="") as f:
+        detections = list(csv.DictReader(f))
+    assert [(d["response"], d["detected"]) for d in detections] == [
+        (d.response, str(d.detected)) for d in result.detections]
 
 
 def test_response_restricts_the_channels(campaign: Path) -> None:

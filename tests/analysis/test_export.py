@@ -34,7 +34,8 @@ def test_the_mat_file_reads_back_with_scipy(result, tmp_path: Path) -> None:
         assert (got["scenario"], got["level_n"], got["repetitions"]) == (scenario, level_n,
                                                                           lv.n_used)
         np.testing.assert_array_equal(got["f_hz"], lv.f_hz)
-        np.testing.assert_array_equal(got["h_m_per_n"], lv.mean)
+        assert (got["response"], got["frf_unit"]) == ("displacement", "m/N")
+        np.testing.assert_array_equal(got["h"], lv.mean)
         np.testing.assert_array_equal(got["coherence"], lv.coherence)
     detections = mat["detections"]
     detections = [detections] if isinstance(detections, dict) else list(detections)
@@ -55,9 +56,10 @@ def test_the_csv_files_hold_every_bin_and_decision(result, tmp_path: Path) -> No
     assert len(rows) == sum(len(lv.f_hz) for _, _, lv in levels)
     scenario, level_n, lv = levels[-1]
     last = [r for r in rows if r["scenario"] == scenario and float(r["level_n"]) == level_n]
-    h = np.array([float(r["h_real_m_per_n"]) + 1j * float(r["h_imag_m_per_n"]) for r in last])
+    assert {(r["response"], r["frf_unit"]) for r in rows} == {("displacement", "m/N")}
+    h = np.array([float(r["h_real"]) + 1j * float(r["h_imag"]) for r in last])
     np.testing.assert_array_equal(h, lv.mean)  # written to the last digit
-    np.testing.assert_allclose([float(r["magnitude_db_re_1m_per_n"]) for r in last],
+    np.testing.assert_allclose([float(r["magnitude_db"]) for r in last],
                                20 * np.log10(np.abs(lv.mean)))
     with detections.open(newline="") as f:
         decisions = list(csv.DictReader(f))
