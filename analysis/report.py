@@ -3,14 +3,14 @@
 `write_html(result, path, plan, trends)`: one file that opens offline, plotly.js inlined once and
 each figure an interactive plotly div (`analysis.report_figures`; zoom, cursor), each with an id
 (`#error`, `#frf-<scenario>` (the primary response), `#frf-<scenario>-<response>` (each other
-response channel), `#trend-<n>`, `#coherence`, `#control`). Sections: status and
-problems, decisions (table with units, error figure with the labelled threshold), with a plan
-(`analysis.planned`) the predicted beside the measured decisions and their agreement, FRFs per
+response channel), `#trend-<n>`, `#coherence` and `#coherence-<response>`, `#control`). Sections:
+status and problems, decisions (table with units, error figure with the labelled threshold), with a
+plan (`analysis.planned`) the predicted beside the measured decisions and their agreement, FRFs per
 scenario (Fig. 15 of the paper: safe against damaged with the +-sigma band, low coherence shaded),
 "Modal trends" (each resonance's frequency and damping ratio against Q0 and beta from
-`result.modes`, then the `trends` figures, when given), coherence, control and data quality per run,
-settings (the friction force used for beta), software versions, the reference run's configuration
-with its paths relative to the campaign folder.
+`result.modes`, then the `trends` figures, when given), coherence, control and data quality per
+run, settings (the friction force used for beta), software versions, the reference run's
+configuration with its paths relative to the campaign folder.
 
 `summary(result)` (what `write_json` writes; NaN becomes null):
 - `responses`: [{name, quantity, node, direction, column, si_unit, frf_unit, primary}], the
@@ -241,7 +241,13 @@ def render_html(result: StudyResult, plan: PlanComparison | None = None,
         parts += ["<h2>Modal trends</h2>",
                   *(_figure(fig, f"trend-{i}") for i, fig in enumerate(trends, start=1))]
     if result.levels:
-        parts += ["<h2>Coherence</h2>", _figure(figures.coherence_figure(result), "coherence")]
+        parts.append("<h2>Coherence per response channel</h2>")
+        for channel in result.responses:
+            anchor = "" if channel.name == result.primary else f"-{channel.name}"
+            parts += [f"<h3>{_e(channel.name)} ({_e(channel.quantity)} at {_e(channel.node)} "
+                      f"{_e(channel.direction)})</h3>",
+                      _figure(figures.coherence_figure(result, channel.name),
+                              f"coherence{anchor}")]
     parts += ["<h2>Control and data quality per run</h2>"]
     if any(math.isfinite(r.control_max_db) for r in result.runs):
         parts.append(_figure(figures.control_figure(result), "control"))

@@ -186,14 +186,15 @@ def frf_figure(result: StudyResult, scenario: str, response: str | None = None) 
     return fig
 
 
-def coherence_figure(result: StudyResult) -> go.Figure:
-    """Mean coherence over the repetitions, one panel per scenario, one line per level; the
-    shading limit of the FRF figures dashed."""
-    scenarios = list(result.levels)
+def coherence_figure(result: StudyResult, response: str | None = None) -> go.Figure:
+    """Mean coherence over the repetitions of a response channel (default: the primary), one
+    panel per scenario, one line per level; the shading limit of the FRF figures dashed."""
+    levels = result.channel_levels.get(response, {}) if response else result.levels
+    scenarios = list(levels)
     fig = make_subplots(rows=len(scenarios), cols=1, shared_xaxes="all",
                         vertical_spacing=0.25 / max(len(scenarios), 1))
     for row, scenario in enumerate(scenarios, start=1):
-        for level_n, level in result.levels[scenario].items():
+        for level_n, level in levels[scenario].items():
             fig.add_trace(go.Scatter(
                 x=level.f_hz, y=level.coherence, mode="lines", name=f"{scenario} {level_n:g} N",
                 hovertemplate="%{x:.3f} Hz: %{y:.3f}"), row=row, col=1)

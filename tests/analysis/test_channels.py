@@ -103,6 +103,7 @@ def test_the_json_rows_name_the_response(result: StudyResult) -> None:
         ("mid", "mid", "-Y", False), ("far", "far", "+X", False)]
     page = render_html(result)
     assert "id='frf-crack-tip'" in page and "id='frf-crack'" in page and "Šidák" in page
+    assert all(f"id='coherence{a}'" in page for a in ("", "-tip", "-mid", "-far"))
 
 
 def test_the_uff_export_writes_each_channel_s_node_direction_and_units(
