@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from pathlib import Path
 
 import h5py
@@ -28,8 +29,11 @@ from rig.testing.campaign import FakeResponse, FakeScenario, analytic_response, 
 TIP = FakeResponse("tip", node="tip", stiffness_n_per_m=6000.0, noise=1e-4)
 MID = FakeResponse("mid", node="mid", quantity="velocity", direction="-Y",
                    stiffness_n_per_m=9000.0, noise=1e-3)
+# an accelerometer on a well-damped mode (zeta 19 %): a lightly damped accelerance peak this low
+# under this fast a chirp has a Welch coherence of 0.68 without any noise (zeta 6 %) and is not
+# fitted (`analysis.modes.MIN_COHERENCE`, docs/frf-and-damage.md)
 FAR = FakeResponse("far", node="far", quantity="acceleration", direction="+X",
-                   stiffness_n_per_m=2500.0, noise=1e-2)
+                   stiffness_n_per_m=2500.0, damping_n_s_per_m=60.0, noise=1e-2)
 SAFE = FakeScenario("safe", damaged=False, responses=(TIP, MID, FAR))
 CRACK = FakeScenario("crack", damaged=True, responses=(TIP.scaled(0.9), MID, FAR))
 CHIRP = ChirpConfig(f_start_hz=0.0, f_stop_hz=10.0, duration_s=40.0, fade_in_s=1.0,
@@ -85,6 +89,10 @@ def test_the_damage_is_found_at_the_channel_near_it_only(result: StudyResult) ->
     assert modes[("crack", "tip")] == pytest.approx(3.698, abs=0.03)
     assert modes[("crack", "displacement")] == pytest.approx(modes[("safe", "displacement")],
                                                              abs=0.01)
+    # the accelerometer's mode is its SDOF's: f = sqrt(k/m) / 2 pi, zeta = c / (2 sqrt(k m))
+    (far,) = [m for m in result.modes if (m.scenario, m.response) == ("safe", "far")]
+    assert far.frequency_hz == pytest.approx(math.sqrt(250.0) / (2 * math.pi), rel=2e-3)
+    assert far.damping_ratio == pytest.approx(60.0 / (2 * math.sqrt(25_000.0)), rel=1e-2)
 
 
 def test_the_json_rows_name_the_response(result: StudyResult) -> None:

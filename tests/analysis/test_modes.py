@@ -92,6 +92,17 @@ def test_the_closed_form_two_dof_receptance_on_the_rigs_grid_to_1_percent() -> N
         assert [f.damping_ratio for f in fits] == pytest.approx(zetas, rel=1e-2)
 
 
+@pytest.mark.parametrize("power", [1, 2], ids=["mobility", "accelerance"])
+def test_a_mobility_or_accelerance_has_the_receptance_s_modes(power: int) -> None:
+    """(j w)^n x the closed-form 2-DOF receptance: the same poles, so the same modes (the
+    residual terms of the fit take the extra zeros)."""
+    mass, stiffness, damping, f_n, zetas = two_dof(0.05)
+    h = (2j * np.pi * GRID_HZ) ** power * receptance(mass, stiffness, damping, GRID_HZ)
+    fits = fit_modes(GRID_HZ, h, (1.0, 7.0))
+    assert [f.frequency_hz for f in fits] == pytest.approx(f_n, rel=1e-3)
+    assert [f.damping_ratio for f in fits] == pytest.approx(zetas, rel=2e-2)
+
+
 @pytest.mark.parametrize("zeta", [0.05, 0.02])
 def test_the_two_dof_under_the_chirp_whole_record_and_welch(zeta: float) -> None:
     """The whole record (one boxcar segment: the exact ratio of the Fourier transforms): both
