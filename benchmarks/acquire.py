@@ -12,7 +12,9 @@ of each, and the ratios. Target (issue 3): a 100 s run in <= 2 s.
 Channels (issue 15): the same run with the default table (force and displacement) and with one and
 three simulated accelerometers added (`input: model`, the demo-channels' pan head, bar tip and
 frame), interleaved in the same process: their wall time and the cost of each added channel per
-cycle (target <= 1 us), and the three-channel run's time per 100 s (target <= 2.5 s).
+cycle (target <= 1 us) from the medians and from the fastest run of each table (the least
+disturbed by a shared machine's steal time), and the three-channel run's time per 100 s (target
+<= 2.5 s).
 """
 
 from __future__ import annotations
@@ -95,6 +97,7 @@ def main() -> None:
                 walls[n].append(seconds)
     runs = [(w, cycles) for w in walls["2"]]
     by_table = {n: statistics.median(w) for n, w in walls.items()}
+    best = {n: min(w) for n, w in walls.items()}  # the least disturbed (steal time) of each
     wall = statistics.median(w for w, _ in runs)
     cycles = runs[0][1]
     plant_s = statistics.median(_plant_only(cycles) for _ in range(args.repeat))
@@ -115,6 +118,8 @@ def main() -> None:
             "us_per_cycle_per_added_channel": {
                 n: round((by_table[n] - by_table["2"]) * us / (int(n) - 2), 3)
                 for n in by_table if n != "2"},
+            "us_per_cycle_per_added_channel_of_the_fastest_runs": {
+                n: round((best[n] - best["2"]) * us / (int(n) - 2), 3) for n in best if n != "2"},
             "target_us_per_added_channel": 1.0,
             "three_channel_wall_s_per_100s_of_sweep": round(by_table["3"] * 100.0
                                                             / args.sweep_s, 3),

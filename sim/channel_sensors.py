@@ -41,35 +41,35 @@ class ModelSensors:
         dofs = [_dof_of(c.node, plant, config) for c in chosen]
         # per channel, made once: where its DOF's displacement and velocity sit in the state,
         # what it measures (0 displacement, 1 velocity, 2 acceleration), its noise RMS and step
-        self._plan = [(*plant.state_index(d), _KINDS.index(c.quantity), c.noise * c.scale,
-                       c.resolution * c.scale, j)
+        self._plan = [(*plant.state_index(d), _KINDS.index(c.quantity), c.resolution * c.scale, j)
                       for j, (d, c) in enumerate(zip(dofs, chosen, strict=True))]
+        self._noise = [c.noise * c.scale for c in chosen]
         self._rng = [np.random.default_rng(np.random.SeedSequence([seed, _NOISE_STREAM, j]))
                      for j in range(len(chosen))]
-        self._draws: list[list[float]] = [[] for _ in chosen]
+        self._quiet = [0.0] * _BLOCK  # the draws of a channel without noise
+        self._draws: list[list[float]] = [self._quiet for _ in chosen]
         self._next = _BLOCK
         self._velocity = [plant.state_of(d)[1] for d in dofs]
         self.values = [0.0] * len(chosen)
 
     def read(self) -> list[float]:
         """Each channel's reading of the cycle just stepped (SI), into `values` (reused). The hot
-        path: Python floats and lists only (the noise drawn `_BLOCK` cycles at a time)."""
+        path: Python floats and lists only (the noise drawn and scaled `_BLOCK` cycles at a time)."""
         if self._next == _BLOCK:
-            self._draws = [rng.standard_normal(_BLOCK).tolist() for rng in self._rng]
+            self._draws = [(noise * rng.standard_normal(_BLOCK)).tolist() if noise else self._quiet
+                           for noise, rng in zip(self._noise, self._rng, strict=True)]
             self._next = 0
         i, values, item = self._next, self.values, self._plant.state.item
         velocity, draws, rate = self._velocity, self._draws, self._rate
-        for at_x, at_v, kind, noise, step, j in self._plan:
+        for at_x, at_v, kind, step, j in self._plan:
             v = item(at_v)
             if kind == 0:
-                value = item(at_x)
+                value = item(at_x) + draws[j][i]
             elif kind == 1:
-                value = v
+                value = v + draws[j][i]
             else:
-                value = (v - velocity[j]) * rate
+                value = (v - velocity[j]) * rate + draws[j][i]
             velocity[j] = v
-            if noise:
-                value += noise * draws[j][i]
             values[j] = round(value / step) * step if step else value
         self._next = i + 1
         return values
