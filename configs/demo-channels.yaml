@@ -84,7 +84,9 @@ channels:
     noise: 0.002
     resolution: 0.0001
     warning: 30.0
-    abort: 60.0
+    # an abort profile over the chirp's frequency: the bar's resonance (about 4 Hz) may ring
+    # up to 60 m/s^2, above 7 Hz 30 m/s^2 ends the run
+    abort: {curve: [[0, 60], [5, 60], [7, 30], [10, 30]]}
   - name: frame
     quantity: acceleration
     unit: m/s^2

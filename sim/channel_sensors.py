@@ -54,7 +54,7 @@ class ModelSensors:
 
     def read(self) -> list[float]:
         """Each channel's reading of the cycle just stepped (SI), into `values` (reused). The hot
-        path: Python floats and lists only (the noise drawn and scaled `_BLOCK` cycles at a time)."""
+        path: Python floats and lists only (the noise drawn and scaled `_BLOCK` cycles at once)."""
         if self._next == _BLOCK:
             self._draws = [(noise * rng.standard_normal(_BLOCK)).tolist() if noise else self._quiet
                            for noise, rng in zip(self._noise, self._rng, strict=True)]

@@ -219,12 +219,10 @@ class _Loop:
                 responses = sample.responses
                 for j in range(n_extra):
                     row[first_extra + j] = responses[j]
-            for col, warning, abort, j in checks:  # the channels' warning and abort levels
+            for col, lowest, j in checks:  # the channels' warning and abort levels
                 value = abs(row[col])
-                if value > warning:
-                    over(j, value)
-                    if value > abort and ramp_end < 0:
-                        request.abort(self.levels.abort_reason(j, value), Cause.LIMIT)
+                if value > lowest and over(j, value, row[_FREQ]) and ramp_end < 0:
+                    request.abort(self.levels.abort_reason(j, value, row[_FREQ]), Cause.LIMIT)
             commit()
             k += 1
             self.cycles = k

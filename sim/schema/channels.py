@@ -15,7 +15,8 @@ records: the reference force the loop controls and any number of responses. Each
     reference    true for the one force channel the loop controls
     sensor       {make, model, serial};  sensitivity {value > 0, unit};  calibration {date, due}
     warning, abort   peak |value| levels in `unit`: a warning marks the run, an abort ramps it
-                 down naming the channel (abort >= warning)
+                 down naming the channel (abort >= warning); each a number, or a curve over the
+                 chirp's instantaneous frequency (`LevelCurve`: {curve: [[f_hz, level], ...]})
 
 The run file (format version 2) keeps the whole table as JSON in `/start/channels` and one column
 per channel; a version-1 file has `DEFAULT_TABLE` (force and displacement, no sensor records).
@@ -23,18 +24,19 @@ per channel; a version-1 file has `DEFAULT_TABLE` (force and displacement, no se
 
 from __future__ import annotations
 
+import bisect
 import datetime
 import json
 from collections.abc import Sequence
 from typing import Annotated, Literal
 
-from pydantic import Field, model_validator
+from pydantic import Discriminator, Field, Tag, model_validator
 
 from sim.schema.configfile import KeyProblems, StrictModel
 
 __all__ = ["DEFAULT_TABLE", "INPUTS_SIM", "SI_UNITS", "UNITS", "Calibration", "Channel",
-           "Quantity", "Sensitivity", "Sensor", "column", "per_newton", "responses",
-           "table_from_json", "table_json", "validate_table"]
+           "LevelCurve", "Quantity", "Sensitivity", "Sensor", "column", "level_at", "lowest_level",
+           "per_newton", "responses", "table_from_json", "table_json", "validate_table"]
 
 Quantity = Literal["force", "displacement", "velocity", "acceleration", "voltage"]
 SI_UNITS: dict[str, str] = {"force": "N", "displacement": "m", "velocity": "m/s",
@@ -86,6 +88,58 @@ class Calibration(StrictModel):
         return self
 
 
+class LevelCurve(StrictModel):
+    """A warning or abort level over the chirp's instantaneous frequency: `curve` points
+    [f_hz, level] (Hz >= 0 strictly ascending, level > 0 in the channel's unit), linear between
+    them and the end points' levels beyond them (a sine controller's abort profile)."""
+
+    curve: Annotated[list[tuple[NonNegative, Level]], Field(min_length=2, max_length=256)]
+
+    @model_validator(mode="after")
+    def _ascending(self) -> LevelCurve:
+        for i in range(1, len(self.curve)):
+            if self.curve[i][0] <= self.curve[i - 1][0]:
+                raise KeyProblems([(("curve", i, 0), f"expected frequencies in ascending order "
+                                    f"(after {self.curve[i - 1][0]:g} Hz)", self.curve[i][0])])
+        return self
+
+    def at(self, f_hz: float) -> float:
+        """The level at `f_hz` (Hz), in the channel's unit."""
+        points = self.curve
+        i = bisect.bisect_right(points, f_hz, key=lambda p: p[0])
+        if i == 0:
+            return points[0][1]
+        if i == len(points):
+            return points[-1][1]
+        (f0, a), (f1, b) = points[i - 1], points[i]
+        return a + (b - a) * (f_hz - f0) / (f1 - f0)
+
+
+LevelSpec = Annotated[
+    Annotated[Level, Tag("Peak")] | Annotated[LevelCurve, Tag("LevelCurve")],
+    Discriminator(lambda v: "LevelCurve" if isinstance(v, dict | LevelCurve) else "Peak")]
+"""A warning or abort level: a number (the peak |value|) or a `LevelCurve` (a mapping); the
+errors are those of the one the value is (the tags are not keys of the file)."""
+
+
+def level_at(level: LevelSpec, f_hz: float) -> float:
+    """A level (a number or a `LevelCurve`) at `f_hz` (Hz), in its channel's unit."""
+    return level if isinstance(level, float | int) else level.at(f_hz)
+
+
+def lowest_level(level: LevelSpec) -> float:
+    """The lowest value a level takes at any frequency, in its channel's unit."""
+    return level if isinstance(level, float | int) else min(p[1] for p in level.curve)
+
+
+def _abort_below_warning(warning: LevelSpec, abort: LevelSpec) -> float | None:
+    """A frequency (Hz) where `abort` is below `warning`, None if nowhere: both are linear
+    between the union of their points and constant beyond it, so those points decide."""
+    points = {0.0} | {p[0] for x in (warning, abort) if isinstance(x, LevelCurve)
+                      for p in x.curve}
+    return next((f for f in sorted(points) if level_at(abort, f) < level_at(warning, f)), None)
+
+
 class Channel(StrictModel):
     """One row of the channel table (module docstring)."""
 
@@ -99,8 +153,8 @@ class Channel(StrictModel):
     sensor: Sensor = Sensor()
     sensitivity: Sensitivity | None = None
     calibration: Calibration | None = None
-    warning: Level | None = None
-    abort: Level | None = None
+    warning: LevelSpec | None = None
+    abort: LevelSpec | None = None
     resolution: NonNegative = 0.0   # model input: the sensor's step, in `unit` (0: none)
     noise: NonNegative = 0.0        # model input: white noise, RMS in `unit`
 
@@ -113,9 +167,15 @@ class Channel(StrictModel):
         if self.reference and self.quantity != "force":
             problems.append((("reference",), "expected the reference on a force channel (the "
                              f"loop controls a force), this one is {self.quantity}", True))
-        if self.warning is not None and self.abort is not None and self.abort < self.warning:
+        below = (None if self.warning is None or self.abort is None
+                 else _abort_below_warning(self.warning, self.abort))
+        if below is not None:
+            assert self.warning is not None and self.abort is not None
+            where = "" if isinstance(self.warning, float | int) and isinstance(
+                self.abort, float | int) else f" at {below:g} Hz"
             problems.append((("abort",), f"expected an abort level >= the warning level "
-                             f"{self.warning:g} {self.unit}", self.abort))
+                             f"{level_at(self.warning, below):g} {self.unit}{where}",
+                             level_at(self.abort, below)))
         if problems:
             raise KeyProblems(problems)
         return self

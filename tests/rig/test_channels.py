@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from analysis.dataset import read_run
 from rig.backends.sim import SimBackend
 from rig.campaign import Selection, run_campaign
 from rig.cli.app import app
@@ -62,6 +63,12 @@ def channels_campaign(sim_campaign, rows: str, name: str = "chan", **kw) -> Path
      "expected an abort level >= the warning level 5 m/s^2"),
     (FORCE + TIP.replace("input: model", "input: encoder"), "channels[1].node",
      "the encoder is at the driven mass 'pan-head'"),
+    (FORCE + TIP.replace("noise: 0.002", "warning: 1,\n     abort: {curve: [[0, 5], [6, 0.5]]}"),
+     "channels[1].abort", "expected an abort level >= the warning level 1 m/s^2 at 6 Hz"),
+    (FORCE + TIP.replace("noise: 0.002", "abort: {curve: [[0, 5],\n       [0, 6]]}"),
+     "channels[1].abort.curve[1][0]", "expected frequencies in ascending order (after 0 Hz)"),
+    (FORCE + TIP.replace("noise: 0.002", "abort: {curve: [[0, 5]]}"), "channels[1].abort.curve",
+     "at least 2 items"),
 ])
 def test_a_bad_table_is_refused_naming_file_line_and_key(sim_campaign, rows: str, key: str,
                                                          message: str) -> None:
@@ -176,6 +183,42 @@ def test_a_channels_abort_level_ends_the_run_naming_it_and_a_warning_is_recorded
     assert re.search(r"force: \d+ cycle\(s\) over the warning level 2 N \(peak [\d.]+ N\)",
                      warnings), warnings
     assert "tip: " in warnings
+
+
+ABORT_CURVE = ((0.0, 5.0), (5.0, 5.0), (6.0, 0.4), (10.0, 0.4))  # m/s^2 over the chirp's Hz
+
+
+def _curve_at(curve: tuple[tuple[float, float], ...], f_hz: np.ndarray) -> np.ndarray:
+    f, level = np.array(curve).T
+    return np.interp(f_hz, f, level)
+
+
+def test_an_abort_curve_over_frequency_passes_the_resonance_and_ends_the_run_above_it(
+        sim_campaign, tmp_path: Path) -> None:
+    """The loose bar's tip (about 2 m/s^2 at its 4 Hz resonance, 0.6 m/s^2 at 3 Hz) against an
+    abort curve of 5 m/s^2 up to 5 Hz falling to 0.4 m/s^2 at 6 Hz: a 0.4 m/s^2 level would end
+    the run at 3 Hz, the curve ends it where the tip first passes it, above 5 Hz, and names the
+    frequency; the warning curve counts the cycles past it."""
+    points = ", ".join(f"[{f:g}, {a:g}]" for f, a in ABORT_CURVE)
+    rows = FORCE + TIP.replace("noise: 0.002", "noise: 0.002,\n     warning: {curve: [[0, 0.8], "
+                               f"[5, 0.3], [10, 0.3]]}},\n     abort: {{curve: [{points}]}}")
+    summaries, path = _run(sim_campaign, tmp_path, rows, scenarios=("safe", "bolt-removed"),
+                           duration_s=20)
+    (loose,) = [s for s in summaries if s.run_id.startswith("bolt-removed")]
+    found = re.fullmatch(r"aborted: channel tip abort level: \|tip\| = ([\d.]+) m/s\^2 > "
+                         r"abort = ([\d.]+) m/s\^2 at ([\d.]+) Hz", loose.status)
+    assert found, loose.status
+    run = read_run(path)
+    f_hz, tip = run.column("chirp_freq_hz"), np.abs(run.column("ch_tip"))
+    past = np.flatnonzero(tip > _curve_at(ABORT_CURVE, f_hz))
+    assert len(past) and run.stop["ramp_start_cycle"] == past[0] + 1  # the first cycle past it
+    assert float(found.group(3)) == pytest.approx(f_hz[past[0]], abs=5e-3)
+    assert float(found.group(2)) == pytest.approx(_curve_at(ABORT_CURVE, f_hz[past[0]]),
+                                                  rel=1e-3)
+    assert 5.0 < f_hz[past[0]] < 6.5
+    assert np.any(tip[:past[0]] > 0.4), "a constant 0.4 m/s^2 would have ended it earlier"
+    assert re.search(r"tip: \d+ cycle\(s\) over the warning curve \(peak [\d.]+ m/s\^2\)",
+                     run.stop["channel_warnings"])
 
 
 def test_a_calibration_past_due_warns_and_strict_refuses(sim_campaign, tmp_path: Path) -> None:
