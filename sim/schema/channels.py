@@ -93,7 +93,7 @@ class LevelCurve(StrictModel):
     [f_hz, level] (Hz >= 0 strictly ascending, level > 0 in the channel's unit), linear between
     them and the end points' levels beyond them (a sine controller's abort profile)."""
 
-    curve: Annotated[list[tuple[NonNegative, Level]], Field(min_length=2, max_length=256)]
+    curve: Annotated[tuple[tuple[NonNegative, Level], ...], Field(min_length=2, max_length=256)]
 
     @model_validator(mode="after")
     def _ascending(self) -> LevelCurve:

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from analysis.campaign_data import scan_campaign
 from analysis.dataset import read_run
 from rig.backends.sim import SimBackend
 from rig.campaign import Selection, run_campaign
@@ -219,6 +220,11 @@ def test_an_abort_curve_over_frequency_passes_the_resonance_and_ends_the_run_abo
     assert np.any(tip[:past[0]] > 0.4), "a constant 0.4 m/s^2 would have ended it earlier"
     assert re.search(r"tip: \d+ cycle\(s\) over the warning curve \(peak [\d.]+ m/s\^2\)",
                      run.stop["channel_warnings"])
+    # the table with its curves, back from the run file as `rig analyze` reads it (hashable: the
+    # analysis counts the runs' tables)
+    assert run.channels[1].abort.curve == ABORT_CURVE and len({*run.channels}) == 2
+    data = scan_campaign(tmp_path / "out", workers=1)
+    assert [r.channels[1].abort.at(5.5) for r in data.runs] == pytest.approx([2.7, 2.7])
 
 
 def test_a_calibration_past_due_warns_and_strict_refuses(sim_campaign, tmp_path: Path) -> None:
