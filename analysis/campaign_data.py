@@ -218,14 +218,26 @@ def scan_campaign(root: str | Path, settings: RunSettings = RunSettings(), *,
     files = [p.absolute() for p in files]  # a worker's cwd is not this one's
     executor = executor or LocalExecutor(workers or os.cpu_count() or 1)
     executor.check_visible(files)
-    records = executor.map(read_record, [(p, settings, base) for p in files], progress)
+    tasks = [(p, settings, base) for p in files]
+
+    def crashed(i: int, why: str) -> RunRecord:  # a reader's process died on this file
+        shown = _shown(files[i], base)
+        return RunRecord(path=shown, run_id=str(shown),
+                         reason=f"unreadable run file: reading it, {why}")
+
+    records = executor.map(read_record, tasks, progress, crashed)
     return CampaignData(root=Path(root), runs=tuple(records))
+
+
+def _shown(path: Path, base: Path | None) -> Path:
+    """`path` as the report names it: relative to the campaign folder `base` when below it."""
+    return path.relative_to(base) if base is not None and path.is_relative_to(base) else path
 
 
 def read_record(path: Path, settings: RunSettings, base: Path | None = None) -> RunRecord:
     """One run file -> its `RunRecord`. Never raises for a bad file, whatever is wrong in it: the
     run is left out with the reason instead, and the other runs are read."""
-    shown = path.relative_to(base) if base is not None and path.is_relative_to(base) else path
+    shown = _shown(path, base)
     try:
         return _read_record(path, shown, settings)
     except Exception as exc:  # one crafted file must not end the analysis of the others

@@ -10,6 +10,13 @@ client of a running scheduler: before any task it waits `CONNECT_TIMEOUT_S` for 
 and a worker, and refuses workers whose installed `rig` is missing or of another version than
 this one's. The workers return the data; the caller writes every file (docs/cluster.md). Dask
 re-runs the task of a worker lost mid-task on another worker. Ctrl-C cancels the tasks not done.
+
+A task whose process dies (a crash in a C library on a crafted file, the OOM killer) is given to
+the caller's `crashed(index, why)`, whose value stands for its result, when the caller passes
+one: locally the pool is then broken for every task not done, so those run again each in a
+process of its own (`workers` at a time), and only the one that dies again is `crashed`; on Dask,
+a task that killed its workers (`distributed.KilledWorker`) is. Without `crashed`, the error is
+raised.
 The address is `--cluster`, else the `RIG_CLUSTER` environment variable, else local.
 
 Here because `sim` (the sweeps), `analysis` and `rig` all use it and `sim.schema` is the bottom
@@ -22,15 +29,16 @@ import importlib.metadata
 import os
 import time
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor
 from concurrent.futures import wait as futures_wait
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import closing, contextmanager
 from pathlib import Path
 from typing import Any, Protocol
 
-__all__ = ["CLUSTER_ENV", "CONNECT_TIMEOUT_S", "ClusterError", "DaskExecutor", "Executor",
-           "LocalExecutor", "Progress", "Reporting", "Stop", "check_versions", "cluster_address",
-           "connect", "open_executor"]
+__all__ = ["CLUSTER_ENV", "CONNECT_TIMEOUT_S", "ClusterError", "Crashed", "DaskExecutor",
+           "Executor", "LocalExecutor", "Progress", "Reporting", "Stop", "check_versions",
+           "cluster_address", "connect", "open_executor"]
 
 CLUSTER_ENV = "RIG_CLUSTER"
 CONNECT_TIMEOUT_S = 5.0  # for the scheduler, then as long again for a first worker
@@ -40,6 +48,8 @@ Progress = Callable[[int, int], None]
 """Called with (tasks done, tasks in all) after each task ends."""
 Stop = Callable[[], bool]
 """Polled while tasks run (every POLL_S): True cancels the tasks not done."""
+Crashed = Callable[[int, str], Any]
+"""Called with (task index, why) for a task whose process died: its result instead."""
 POLL_S = 0.2
 
 
@@ -54,10 +64,11 @@ class Executor(Protocol):
     workers: int
 
     def map(self, fn: Callable[..., Any], tasks: Sequence[tuple],
-            progress: Progress | None = None) -> list[Any]: ...
+            progress: Progress | None = None, crashed: Crashed | None = None) -> list[Any]: ...
 
     def completed(self, fn: Callable[..., Any], tasks: Sequence[tuple],
-                  stop: Stop | None = None) -> Iterator[tuple[int, Any]]: ...
+                  stop: Stop | None = None,
+                  crashed: Crashed | None = None) -> Iterator[tuple[int, Any]]: ...
 
     def check_visible(self, paths: Sequence[Path]) -> None: ...
 
@@ -69,20 +80,22 @@ class LocalExecutor:
         self.workers = max(1, int(workers))
 
     def map(self, fn: Callable[..., Any], tasks: Sequence[tuple],
-            progress: Progress | None = None) -> list[Any]:
+            progress: Progress | None = None, crashed: Crashed | None = None) -> list[Any]:
         """Results of `fn(*t)` for each task `t`, in task order."""
-        return _ordered(self.completed(fn, tasks), len(tasks), progress)
+        return _ordered(self.completed(fn, tasks, crashed=crashed), len(tasks), progress)
 
     def completed(self, fn: Callable[..., Any], tasks: Sequence[tuple],
-                  stop: Stop | None = None) -> Iterator[tuple[int, Any]]:
+                  stop: Stop | None = None,
+                  crashed: Crashed | None = None) -> Iterator[tuple[int, Any]]:
         """(index, result of `fn(*t)`) for each task `t` as it ends; `stop()` True (polled) or
-        a failed task drops the tasks not started."""
+        a failed task drops the tasks not started; a dead process: the module docstring."""
         if self.workers == 1 or len(tasks) <= 1:
             for i, t in enumerate(tasks):
                 if stop is not None and stop():
                     return
                 yield i, fn(*t)
             return
+        left = set(range(len(tasks)))
         pool = ProcessPoolExecutor(min(self.workers, len(tasks)))
         try:
             futures = {pool.submit(fn, *t): i for i, t in enumerate(tasks)}
@@ -93,9 +106,47 @@ class LocalExecutor:
                 for future in done:
                     if stop is not None and stop():
                         return  # the rest of this batch too: dropped, not reported
-                    yield futures[future], future.result()
+                    try:
+                        result = future.result()
+                    except BrokenProcessPool:
+                        if crashed is None:
+                            raise
+                        pending = set()
+                        break
+                    left.discard(futures[future])
+                    yield futures[future], result
         finally:  # Ctrl-C, a stop or a failed task: the queued tasks are dropped
             pool.shutdown(wait=True, cancel_futures=True)
+        if left and crashed is not None and not (stop is not None and stop()):
+            yield from self._one_process_each(fn, tasks, sorted(left), stop, crashed)
+
+    def _one_process_each(self, fn: Callable[..., Any], tasks: Sequence[tuple],
+                          indices: list[int], stop: Stop | None,
+                          crashed: Crashed) -> Iterator[tuple[int, Any]]:
+        """The tasks `indices`, each in a pool of one process of its own, `workers` at a time:
+        a process that dies loses its task only (`crashed`)."""
+        queue = list(indices)
+        running: dict[Future[Any], tuple[int, ProcessPoolExecutor]] = {}
+        try:
+            while queue or running:
+                while queue and len(running) < self.workers:
+                    i, pool = queue.pop(0), ProcessPoolExecutor(1)
+                    running[pool.submit(fn, *tasks[i])] = (i, pool)
+                done, _ = futures_wait(running, timeout=POLL_S, return_when=FIRST_COMPLETED)
+                for future in done:
+                    i, pool = running.pop(future)
+                    pool.shutdown(wait=True)
+                    try:
+                        result = future.result()
+                    except BrokenProcessPool:
+                        result = crashed(i, "its process died (killed by a signal or a crash "
+                                            "in a C library)")
+                    yield i, result
+                if stop is not None and stop():
+                    return
+        finally:
+            for _, pool in running.values():
+                pool.shutdown(wait=True, cancel_futures=True)
 
     def check_visible(self, paths: Sequence[Path]) -> None:
         """Local workers see this host's files."""
@@ -110,15 +161,17 @@ class DaskExecutor:
         self.workers = max(1, len(client.scheduler_info().get("workers", {})))
 
     def map(self, fn: Callable[..., Any], tasks: Sequence[tuple],
-            progress: Progress | None = None) -> list[Any]:
+            progress: Progress | None = None, crashed: Crashed | None = None) -> list[Any]:
         """Results of `fn(*t)` for each task `t`, in task order, whichever worker ends first."""
-        return _ordered(self.completed(fn, tasks), len(tasks), progress)
+        return _ordered(self.completed(fn, tasks, crashed=crashed), len(tasks), progress)
 
     def completed(self, fn: Callable[..., Any], tasks: Sequence[tuple],
-                  stop: Stop | None = None) -> Iterator[tuple[int, Any]]:
+                  stop: Stop | None = None,
+                  crashed: Crashed | None = None) -> Iterator[tuple[int, Any]]:
         """(index, result of `fn(*t)`) for each task `t` as it ends, on the cluster's workers;
-        `stop()` True (polled), Ctrl-C or a failed task cancels the others."""
-        from distributed import as_completed
+        `stop()` True (polled), Ctrl-C or a failed task cancels the others; a task that killed
+        its workers: the module docstring."""
+        from distributed import KilledWorker, as_completed
 
         futures = {self.client.submit(fn, *t, pure=False): i for i, t in enumerate(tasks)}
         pending = set(futures)
@@ -132,7 +185,13 @@ class DaskExecutor:
                     if stop is not None and stop():
                         return  # the rest of the batch too: cancelled, not reported
                     pending.discard(future)
-                    yield futures[future], future.result()
+                    try:
+                        result = future.result()
+                    except KilledWorker as exc:
+                        if crashed is None:
+                            raise
+                        result = crashed(futures[future], f"it killed its workers ({exc})")
+                    yield futures[future], result
         finally:
             if pending:
                 self.client.cancel(list(pending))
@@ -164,14 +223,15 @@ class Reporting:
         self.workers = inner.workers
 
     def map(self, fn: Callable[..., Any], tasks: Sequence[tuple],
-            progress: Progress | None = None) -> list[Any]:
+            progress: Progress | None = None, crashed: Crashed | None = None) -> list[Any]:
         """`inner.map`, reporting to `progress` or else this one's."""
-        return self.inner.map(fn, tasks, progress or self.progress)
+        return self.inner.map(fn, tasks, progress or self.progress, crashed)
 
     def completed(self, fn: Callable[..., Any], tasks: Sequence[tuple],
-                  stop: Stop | None = None) -> Iterator[tuple[int, Any]]:
+                  stop: Stop | None = None,
+                  crashed: Crashed | None = None) -> Iterator[tuple[int, Any]]:
         """`inner.completed`, reporting each task's end."""
-        for done, item in enumerate(self.inner.completed(fn, tasks, stop), start=1):
+        for done, item in enumerate(self.inner.completed(fn, tasks, stop, crashed), start=1):
             self.progress(done, len(tasks))
             yield item
 

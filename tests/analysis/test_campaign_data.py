@@ -198,6 +198,40 @@ def test_the_process_pool_gives_the_same_records(recorded: Path) -> None:
         np.testing.assert_array_equal(a.estimate.h, b.estimate.h)
 
 
+def test_a_reader_process_that_dies_loses_its_file_only(recorded: Path,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A run file on which the reader's process dies (SIGSEGV, as a crash in the HDF5 library on
+    a crafted file would; the pool's processes fork, so they inherit this patched reader) is
+    left out with the reason; every other run is read as without the crash."""
+    import faulthandler
+    import os
+    import signal as signals
+
+    from analysis import campaign_data
+
+    crash = "runs/safe/L2-5N/rep02.h5"
+    original = campaign_data.read_run
+
+    def dies_on_one(path: Path):
+        if str(path).endswith(crash) and os.getpid() != parent:
+            faulthandler.disable()  # pytest's: no dump of this child's stack in the log
+            os.kill(os.getpid(), signals.SIGSEGV)
+        return original(path)
+
+    parent = os.getpid()
+    expected = scan_campaign(recorded, workers=1)
+    monkeypatch.setattr(campaign_data, "read_run", dies_on_one)
+    data = scan_campaign(recorded, workers=2)
+    assert [r.run_id for r in data.runs][:3] == [r.run_id for r in expected.runs][:3]
+    (lost,) = [r for r in data.runs if r.reason and "died" in r.reason]
+    assert str(lost.path) == crash and not lost.used
+    assert lost.reason.startswith("unreadable run file: reading it, its process died")
+    for a, b in zip(data.runs, expected.runs, strict=True):
+        if a is not lost:
+            assert (a.run_id, a.used) == (b.run_id, b.used)
+            np.testing.assert_array_equal(a.estimate.h, b.estimate.h)
+
+
 def test_aside_files_are_skipped_and_single_files_accepted(campaign_copy: Path,
                                                            spec: SimpleNamespace) -> None:
     aside = campaign_copy / "aside"
