@@ -23,6 +23,7 @@ thread (`rig.run_progress`): a `report` that blocks on them never holds up a run
 from __future__ import annotations
 
 import contextlib
+import math
 import multiprocessing as mp
 import os
 import queue
@@ -223,8 +224,8 @@ def execute_run(campaign: Campaign, folder: CampaignFolder, run: PlannedRun, *,
         friction_force_n=spec.friction_force_n or float("nan"),
         damaged=_truth(campaign, run.scenario), feedforward=profile is not None,
         campaign_identity=folder.identity)
-    recorder = Recorder(path, config_yaml=campaign.resolved_yaml(),
-                        metadata=metadata.to_attrs())
+    recorder = Recorder(path, config_yaml=campaign.resolved_yaml(), metadata=metadata.to_attrs(),
+                        expected_rows=math.ceil((spec.chirp.total_s + spec.ramp_s) / cycle_s))
     extra = list(sinks(run, path)) if sinks else []
     if progress is not None:
         extra.append(ProgressSink(run.run_id, excitation, progress))
@@ -457,13 +458,14 @@ def _run_parallel(session: _Session, todo: list[PlannedRun], report: Report, wor
     events, no_more, updates = ctx.Queue(), ctx.Event(), ctx.Queue(QUEUE_SIZE)
     signum = ctx.RawValue("i", 0)   # the campaign's stop signal, for the workers' runs
     summaries: list[RunSummary] = []
+    started: list[str] = []         # the runs whose start the workers reported
     with contextlib.closing(Relay(updates, report)), ProcessPoolExecutor(
             min(workers, len(groups)), mp_context=ctx, initializer=_init_worker,
             initargs=(events, no_more, signum, updates, os.getpid(), _HeldLock(lock))) as pool:
         futures = [pool.submit(_run_group, session, runs) for runs in groups.values()]
         pending = set(futures)
         while pending:
-            _drain(events, report, summaries, timeout=0.2)
+            _drain(events, report, summaries, timeout=0.2, started=started)
             if stop.is_set() and not signum.value:
                 signum.value = stop.signum   # the workers' runs ramp down; no new run starts
                 no_more.set()
@@ -472,27 +474,45 @@ def _run_parallel(session: _Session, todo: list[PlannedRun], report: Report, wor
         want = sum(f.result() for f in futures if f.exception() is None)
         deadline = time.monotonic() + _DRAIN_S
         while len(summaries) < want and time.monotonic() < deadline:
-            _drain(events, report, summaries, timeout=0.1)
-        _drain(events, report, summaries, timeout=0.0)
+            _drain(events, report, summaries, timeout=0.1, started=started)
+        _drain(events, report, summaries, timeout=0.0, started=started)
+        crashed = False
         for f in futures:
             exc = f.exception()
             # a worker that a stop signal (Ctrl-C to the terminal's group) reached as it started
             stopped = stop.is_set() and isinstance(exc, KeyboardInterrupt | BrokenProcessPool)
-            if exc is not None and not stopped:
+            crashed |= isinstance(exc, BrokenProcessPool) and not stopped
+            if exc is not None and not stopped and not isinstance(exc, BrokenProcessPool):
                 raise exc   # a worker's failure is the campaign's
+    if crashed:  # the pool ended every worker: the runs going then end here, not done
+        ended = {s.run_id for s in summaries}
+        for run_id in (r for r in started if r not in ended):
+            summary = RunSummary(run_id, f"aborted: {WORKER_DIED}", Cause.CRASH, math.nan,
+                                 math.nan, math.nan, math.nan, 0)
+            summaries.append(summary)
+            report(RunEnded(summary))
     return summaries
+
+
+WORKER_DIED = ("its worker process died (killed by a signal, or a crash in a C library such "
+               "as HDF5's); the campaign's workers were ended with it, --resume redoes the runs "
+               "not done (an unfinished file is set aside)")
+"""The status of the runs that were going when a worker process died."""
 
 
 _DRAIN_S = 10.0
 """How long the campaign waits for finished workers' last events, s."""
 
 
-def _drain(events: Any, report: Report, summaries: list[RunSummary], timeout: float) -> None:
+def _drain(events: Any, report: Report, summaries: list[RunSummary], timeout: float,
+           started: list[str] | None = None) -> None:
     try:
         while True:
             event = events.get(timeout=timeout)
             if isinstance(event, RunEnded):
                 summaries.append(event.summary)
+            elif isinstance(event, RunStarted) and started is not None:
+                started.append(event.run_id)
             report(event)
             timeout = 0.0
     except queue.Empty:

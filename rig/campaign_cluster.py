@@ -17,14 +17,13 @@ view shows this host's runs only: it is off here.
 
 from __future__ import annotations
 
-import os
 import tempfile
 from dataclasses import dataclass
-from pathlib import Path
 
 from analysis.dataset import is_complete
 from rig.campaign import Elsewhere, Report, RunEnded, RunStarted, RunSummary, execute_run
 from rig.config import Campaign
+from rig.files import write_whole
 from rig.loop.signals import StopSignals
 from rig.loop.sinks import Cause
 from rig.manifest import CampaignFolder, PlannedRun
@@ -108,17 +107,8 @@ def _write(folder: CampaignFolder, outcome: GroupOutcome) -> None:
     for run, data in zip(outcome.runs, outcome.files, strict=True):
         if data is not None:
             folder.set_aside(run)
-            _replace(folder.run_path(run), data)
+            write_whole(folder.run_path(run), data)
     if outcome.profile is not None and outcome.runs:
-        _replace(folder.feedforward_path(outcome.runs[0]), outcome.profile)
+        write_whole(folder.feedforward_path(outcome.runs[0]), outcome.profile)
 
 
-def _replace(path: Path, data: bytes) -> None:
-    """Write `path` whole: into a file beside it, flushed to disk, then renamed over it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    part = path.with_name(path.name + ".part")
-    with open(part, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(part, path)

@@ -29,6 +29,7 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from rig.files import write_whole
 from sim.schema.runfile import ASIDE, RUNS
 
 __all__ = ["ANALYSIS", "RESERVED", "CampaignFolder", "FolderError", "PlannedRun",
@@ -113,10 +114,14 @@ class CampaignFolder:
                 raise FolderError(f"{self.root}: in use by another rig acquire "
                                   f"({_holder(fd)}); wait for it to end, or stop it (Ctrl-C, "
                                   "SIGTERM) and continue with --resume") from None
-            os.ftruncate(fd, 0)
-            os.write(fd, json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
-                                     "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ",
-                                                                  time.gmtime())}).encode())
+            holder = json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
+                                 "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ",
+                                                              time.gmtime())}).encode()
+            try:
+                os.ftruncate(fd, 0)
+                os.write(fd, holder)
+            except OSError as exc:  # a full disk: the lock holds, the file says nobody
+                raise OSError(exc.errno, f"cannot write {path}: {exc.strerror}") from exc
             yield fd
         finally:
             os.close(fd)
@@ -159,7 +164,7 @@ class CampaignFolder:
         else:
             check_plan_folder(self.root, self.identity.rsplit(":", 1)[0])
         self.root.mkdir(parents=True, exist_ok=True)
-        (self.root / "campaign.yaml").write_text(config_yaml)
+        write_whole(self.root / "campaign.yaml", config_yaml)
         todo = [r for r in plan if not self.complete(r)]
         self.write_manifest(plan)
         return todo
@@ -184,9 +189,7 @@ class CampaignFolder:
             runs.append({**asdict(r), "run_id": r.run_id, "state": state,
                          "file": str(path.relative_to(self.root))})
         body = {"manifest_version": MANIFEST_VERSION, "identity": self.identity, "runs": runs}
-        tmp = self.root / (MANIFEST + ".tmp")
-        tmp.write_text(json.dumps(body, indent=1))
-        os.replace(tmp, self.root / MANIFEST)
+        write_whole(self.root / MANIFEST, json.dumps(body, indent=1))
 
 
 def _holder(fd: int) -> str:

@@ -26,6 +26,7 @@ import errno
 import os
 import platform
 import re
+import shutil
 from collections.abc import Mapping
 from dataclasses import astuple, fields
 from datetime import UTC, datetime
@@ -58,6 +59,8 @@ if TYPE_CHECKING:
 __all__ = ["Recorder", "RecorderError"]
 
 CHUNK_ROWS = 1024
+START_RESERVE_BYTES = 1 << 20
+"""Free space a run file needs beyond its rows (start record, HDF5's metadata), bytes."""
 _DISK_FULL = {errno.ENOSPC, errno.EFBIG, errno.EDQUOT}
 
 
@@ -101,8 +104,10 @@ class Recorder:
     lossless = True
 
     def __init__(self, path: str | Path, *, config_yaml: str,
-                 metadata: Mapping[str, str | int | float | bool]) -> None:
+                 metadata: Mapping[str, str | int | float | bool],
+                 expected_rows: int = 0) -> None:
         self.path = Path(path)
+        self.expected_rows = expected_rows  # the run's length in rows, for the space check
         if self.path.exists():
             raise RecorderError(f"path: expected a new file (run files are never overwritten), "
                                 f"got existing {self.path}")
@@ -121,7 +126,11 @@ class Recorder:
     def begin(self, start: StartRecord) -> None:
         """Create the file, write the start record, create every object, switch to SWMR. If any
         of it fails (a full disk) the file is removed: it holds no row yet, and a half-made file
-        must not look like a run; a write failure is an OSError naming the file."""
+        must not look like a run; a write failure is an OSError naming the file. Before all that,
+        a disk without room for the whole run (`expected_rows` rows of the run's columns, and
+        `START_RESERVE_BYTES`) is the same error: HDF5 can crash its process when the disk
+        fills while the file is being made."""
+        self._check_space(len(start.channels))
         os.close(os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644))  # ours, new
         try:
             f = h5py.File(self.path, "w", libver=HDF5_LIBVER)
@@ -139,6 +148,15 @@ class Recorder:
             self.path.unlink(missing_ok=True)
             raise
         self._file = f
+
+    def _check_space(self, width: int) -> None:
+        """An OSError (ENOSPC, naming the file) if the run's file would not fit on its disk."""
+        needed = START_RESERVE_BYTES + self.expected_rows * width * 8
+        free = shutil.disk_usage(self.path.parent).free
+        if free < needed:
+            raise OSError(errno.ENOSPC, f"cannot write {self.path}: disk full "
+                                        f"({os.strerror(errno.ENOSPC)}: {free / 1e6:.3g} MB "
+                                        f"free, the run needs about {needed / 1e6:.3g} MB)")
 
     def _write_start(self, f: h5py.File, start: StartRecord) -> None:
         """Everything that exists before the first row (before SWMR: nothing is created after)."""

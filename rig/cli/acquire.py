@@ -302,11 +302,15 @@ def _gone() -> TextIO:
 
 def _exit_code(summaries: list[RunSummary], planned: int, stop: StopSignals) -> int:
     """0 if every planned run is complete; 128 + the stop signal's number if one stopped the
-    campaign (or one of its runs alone); else 3."""
+    campaign (or one of its runs alone); else 3 (also when a worker process died: the pool's
+    SIGTERM to the others is no operator's stop)."""
     from rig.loop.signals import SIGNAL_OF_CAUSE
+    from rig.loop.sinks import Cause
 
     if stop.is_set():
         return stop.exit_code
+    if any(s.cause is Cause.CRASH for s in summaries):
+        return EXIT_ABORTED
     signalled = [SIGNAL_OF_CAUSE[s.cause] for s in summaries if s.cause in SIGNAL_OF_CAUSE]
     if signalled:
         return 128 + signalled[0]

@@ -67,6 +67,7 @@ class Cause(enum.Enum):
     BACKEND = "backend"          # the rig failed: a fault, too many bad cycles in a row
     STIMULUS = "stimulus"        # the excitation failed
     SINK = "sink"                # a sink failed or fell behind (a full disk)
+    CRASH = "crash"              # the run's process died (a campaign's worker): in no file
 
 
 @dataclass(frozen=True)

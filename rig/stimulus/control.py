@@ -41,6 +41,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pydantic import Field, ValidationError, model_validator
 
+from rig.files import write_whole
 from sim.schema.configfile import KeyProblems, StrictModel
 
 __all__ = [
@@ -217,14 +218,12 @@ class DriveProfile:
         return values[i] + frac * (values[i + 1] - values[i])
 
     def save(self, path: str | Path) -> None:
-        """Write the profile as JSON (written to a temporary file, then renamed)."""
+        """Write the profile as JSON, whole (`rig.files.write_whole`)."""
         path = Path(path)
         data = _ProfileFile(f0_hz=self.f0_hz, df_hz=self.df_hz,
                             values_v_per_n=list(self.values_v_per_n), level_n=self.level_n,
                             repetitions=self.repetitions).model_dump()
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
-        tmp.replace(path)
+        write_whole(path, json.dumps(data, indent=1) + "\n")
 
     @classmethod
     def load(cls, path: str | Path) -> DriveProfile:

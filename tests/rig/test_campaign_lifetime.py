@@ -183,6 +183,36 @@ def test_sigkill_of_the_campaign_process_ends_its_workers(tmp_path: Path, four_g
         fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
 
 
+def test_a_worker_that_dies_ends_the_campaign_in_order_and_resume_completes_it(
+        tmp_path: Path, sim_campaign, reaped: list[int]) -> None:
+    """A worker process killed mid-run (as a crash in HDF5 would end it): the pool ends every
+    worker; `rig acquire` names the runs that were going, prints the summary, exits 3 with the
+    --resume hint, no traceback; `--resume` sets the unfinished files aside and completes them."""
+    out = tmp_path / "out"
+    campaign = sim_campaign("four", seed=4, scenarios=("safe", "bolt-removed"), levels_n=(5, 7),
+                            repetitions=2, duration_s=100)  # the groups of `four_groups`, shorter
+    proc = _acquire(campaign, out, "--workers", "2")
+    _running(proc, out, 2)
+    kids = _children(proc.pid)
+    reaped.extend(kids)
+    workers = [pid for pid in kids if b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()]
+    os.kill(workers[0], signal.SIGKILL)
+    stdout, stderr = proc.communicate(timeout=_WAIT_S)
+    assert proc.returncode == 3, stdout + stderr
+    assert "aborted: its worker process" in stdout and "Traceback" not in stderr  # the table
+    assert ": aborted: its worker process died (killed by a signal" in stderr  # the run, named
+    assert "of 8 run(s) not complete; continue with the same command and --resume" in stderr
+    going = [p for p in out.glob("runs/*/*/*.h5") if read_status(p) != "complete"]
+    assert going and all(p.parts[-3] == "safe" for p in going)  # the first groups: safe's
+    again = subprocess.run([sys.executable, "-m", "rig", "acquire", str(campaign), "--out",
+                            str(out), "--yes", "--no-view", "--resume", "--scenario", "safe"],
+                           capture_output=True, text=True, timeout=4 * _WAIT_S)
+    assert again.returncode == 0, again.stdout + again.stderr
+    runs = sorted(out.glob("runs/safe/*/*.h5"))
+    assert len(runs) == 4 and all(read_status(r) == "complete" for r in runs)
+    assert len(list(out.glob("aside/*.h5"))) == len(going), "set aside, never deleted"
+
+
 def test_a_second_writer_is_refused_and_readers_still_read(tmp_path: Path, four_groups) -> None:
     out = tmp_path / "out"
     first = _acquire(four_groups, out, "--realtime")

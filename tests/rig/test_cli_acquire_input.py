@@ -81,3 +81,53 @@ def test_a_full_disk_names_the_run_file_and_leaves_no_half_made_file(
     assert result.output.splitlines()[-1] == (f"error: cannot write {run}: disk full (No space "
                                               "left on device)")
     assert not list(out.rglob("*.h5"))
+
+
+@pytest.fixture
+def small_disk(tmp_path: Path):
+    """A 4 MiB tmpfs (root): `fill(left_kib)` leaves about `left_kib` KiB of it free."""
+    import os
+    import subprocess
+
+    if os.geteuid() != 0:
+        pytest.skip("mounting a tmpfs needs root")
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    subprocess.run(["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", str(disk)], check=True)
+
+    def fill(left_kib: int) -> Path:
+        for p in disk.iterdir():
+            subprocess.run(["rm", "-rf", str(p)], check=True)
+        free_kib = os.statvfs(disk).f_bavail * os.statvfs(disk).f_frsize // 1024
+        (disk / "fill").write_bytes(b"\0" * max(free_kib - left_kib, 0) * 1024)
+        return disk
+
+    yield fill
+    subprocess.run(["umount", str(disk)], check=True)
+
+
+@pytest.mark.parametrize("left_kib", [2, 8, 16, 40, 200])
+def test_a_real_full_disk_exits_2_naming_a_file_and_leaves_every_file_whole(
+        sim_campaign, small_disk, left_kib: int) -> None:
+    """On a full tmpfs, at every point of the folder's making (the lock file, campaign.yaml, the
+    manifest, a run file: HDF5 could crash its worker when the disk filled inside its start
+    record): exit 2, `error: cannot write FILE: ...` naming a file of the folder, no traceback,
+    no half-written file (`rig.files.write_whole`, the recorder's space check)."""
+    import subprocess
+    import sys
+
+    from analysis.dataset import read_status
+
+    out = small_disk(left_kib) / "out"
+    result = subprocess.run([sys.executable, "-m", "rig", "acquire",
+                             str(sim_campaign("full", seed=1)), "--out", str(out), "--yes",
+                             "--no-view"], capture_output=True, text=True, timeout=300)
+    assert result.returncode == EXIT_INPUT, result.stdout + result.stderr
+    assert "Traceback" not in result.stderr
+    last = result.stderr.strip().splitlines()[-1]
+    assert last.startswith(f"error: cannot write {out}/") and "No space left on device" in last
+    assert not list(out.rglob("*.part"))
+    for run in out.rglob("*.h5"):  # a run started before the disk was full is a whole run file
+        assert read_status(run) in ("complete", "aborted")
+    if (out / "campaign.yaml").exists():
+        assert (out / "campaign.yaml").read_text().startswith("name: full")

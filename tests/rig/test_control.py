@@ -123,7 +123,7 @@ def test_profile_save_load_roundtrip(tmp_path: Path) -> None:
     assert q == p
     data = json.loads(path.read_text())
     assert data["format"] == "rig.drive-profile" and data["format_version"] == 1
-    assert not list(tmp_path.glob("*.tmp"))
+    assert not list(tmp_path.glob("*.part"))
 
 
 @pytest.mark.parametrize(("content", "match"), [
