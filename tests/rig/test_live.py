@@ -8,7 +8,6 @@ import math
 import pickle
 import socket
 import threading
-from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +20,6 @@ from rig.live import wire
 from rig.live.blueprint import ENTITIES, blueprint, entity_path
 from rig.live.frf import LiveFrf, LiveFrfError
 from rig.live.hub import HubError, HubOptions, LiveHub, add_rrd_footer, free_port
-from rig.live.plot import PLOT_W, QUANTITIES
 from rig.live.stream import Streamer
 from rig.live.view import LiveView, LiveViewFactory
 from rig.live.wire import LiveTarget, RunLabel
@@ -32,6 +30,7 @@ from rig.manifest import PlannedRun
 from rig.recorder import Recorder
 from rig.stimulus.excitation import ChirpConfig, ControlConfig, Excitation
 from rig.testing.fakes import LinearBackend
+from rig.testing.rrd import curve, read_rrd, scalars, texts
 
 pytestmark = pytest.mark.xdist_group("live-rrd")  # one worker records the module's run, once
 
@@ -102,36 +101,6 @@ def test_live_frf_bad_parameters(kwargs: dict, match: str) -> None:
 
 
 # -- a recording of a run, read back ----------------------------------------------------------
-
-def read_rrd(path: Path) -> dict[str, list]:
-    """entity path -> list of (static, record batch) of its chunks."""
-    out: dict[str, list] = defaultdict(list)
-    for chunk in RrdReader(path).stream():
-        out[chunk.entity_path.lstrip("/")].append((chunk.is_static, chunk.to_record_batch()))
-    return out
-
-
-def scalars(batches: list) -> tuple[np.ndarray, np.ndarray]:
-    """Times (int ns) and values of a Scalars entity, sorted by time."""
-    times = np.concatenate([b.column("time").cast("int64").to_numpy() for _, b in batches])
-    values = np.concatenate([b.column("Scalars:scalars").flatten().to_numpy() for _, b in batches])
-    order = np.argsort(times, kind="stable")
-    return times[order], values[order]
-
-
-def texts(batches: list) -> list[str]:
-    return [t for _, b in batches for t in b.column("TextLog:text").flatten().to_pylist()]
-
-
-def curve(batches: list, quantity: str, band_hz=(0.0, 10.0)) -> tuple[np.ndarray, np.ndarray]:
-    """Frequencies (Hz) and values of the line strips of an FRF plot entity (every piece, in
-    order), back from plot coordinates (`rig.live.plot`)."""
-    points = np.array([p for _, b in batches for row in b.column("LineStrips2D:strips").to_pylist()
-                       for strip in row for p in strip], dtype=float)
-    f0, f1 = band_hz
-    return (f0 + points[:, 0] / PLOT_W * (f1 - f0),
-            -points[:, 1] / QUANTITIES[quantity].per_unit)
-
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, LiveView]:

@@ -8,14 +8,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from rerun.chunk import RrdReader
 
 from analysis.dataset import read_run
 from analysis.frf import frf_with_coherence
 from rig.backends.sim import SimBackend
 from rig.live.blueprint import blueprint, response_frf_path, response_path
 from rig.live.hub import HubOptions, LiveHub, free_port
-from rig.live.plot import PLOT_W, QUANTITIES
+from rig.live.plot import QUANTITIES
 from rig.live.replay import replay
 from rig.live.stream import welch_frf
 from rig.live.view import LiveView
@@ -24,6 +23,7 @@ from rig.loop.cycle import run_once
 from rig.loop.limits import Limits
 from rig.recorder import Recorder
 from rig.stimulus.excitation import ChirpConfig, ControlConfig, Excitation
+from rig.testing.rrd import curve, read_rrd, scalars
 from sim.plant_config import load_plant
 from sim.schema.channels import Channel
 
@@ -43,31 +43,6 @@ TABLE = (
 )
 LIMITS = Limits(max_force_n=100.0, max_displacement_m=0.1, max_drive_v=10.0,
                 max_drive_slew_v_per_s=1e4)
-
-
-def read_rrd(path: Path) -> dict[str, list]:
-    """entity path -> list of (static, record batch)."""
-    out: dict[str, list] = {}
-    for chunk in RrdReader(path).stream():
-        out.setdefault(chunk.entity_path.lstrip("/"), []).append(
-            (chunk.is_static, chunk.to_record_batch()))
-    return out
-
-
-def scalars(batches: list) -> tuple[np.ndarray, np.ndarray]:
-    times = np.concatenate([b.column("time").cast("int64").to_numpy() for _, b in batches])
-    values = np.concatenate([b.column("Scalars:scalars").flatten().to_numpy() for _, b in batches])
-    order = np.argsort(times, kind="stable")
-    return times[order], values[order]
-
-
-def curve(batches: list, quantity: str, band_hz: tuple[float, float]) -> tuple[np.ndarray, ...]:
-    """Frequencies (Hz) and values of an FRF plot's line strips, back from plot coordinates."""
-    points = np.array([p for _, b in batches for row in b.column("LineStrips2D:strips").to_pylist()
-                       for strip in row for p in strip], dtype=float)
-    f0, f1 = band_hz
-    return (f0 + points[:, 0] / PLOT_W * (f1 - f0),
-            -points[:, 1] / QUANTITIES[quantity].per_unit)
 
 
 @pytest.fixture(scope="module")
