@@ -63,6 +63,7 @@ _SOEM_RET_US = 2000  # pysoem's default `ret` (its soem_config.c)
 _WHY_LOST = "no frame returned"
 _SET_COUNTER_FRAMES = 100  # frames the encoder has to acknowledge (or drop) a set counter
 _PROBE_TIMEOUT_US = 2000  # a slave's AL status read beside the cycle; at least receive_timeout_us
+_SM_REFUSED = (0x001D, 0x001E)  # AL status codes of a sync manager unlike the PDOs (ETG.1000.6)
 _RECHECK_BAD = 5  # while bad cycles go on, read the states again every this many cycles
 
 
@@ -79,8 +80,9 @@ class BusMismatch(BackendError):
 
 
 class _ImageMismatch(BackendError):
-    """SOEM sized a process image otherwise than the slave's CoE mapping (`coe.image_mismatch`):
-    the bring-up is made again."""
+    """A bring-up a lost frame spoiled: SOEM sized a process image otherwise than the slave's CoE
+    mapping (`coe.image_mismatch`), or a slave refused SAFE_OP for its sync managers (AL status
+    0x001D, 0x001E: SOEM does not check its writes of SM2/SM3): the bring-up is made again."""
 
 
 class _Signal:
@@ -271,6 +273,10 @@ class EthercatBackend:
                                         cfg.signals.drive)
         self._fixed = self._fixed_outputs(slaves)
         if master.state_check(pysoem.SAFEOP_STATE, _STATE_TIMEOUT_US) != pysoem.SAFEOP_STATE:
+            states = self._states()
+            if any(code in _SM_REFUSED for _, code in states):
+                raise _ImageMismatch("did not reach SAFE_OP: "
+                                     + "; ".join(line for line, _ in states))
             self._raise_states("did not reach SAFE_OP")
         for s in slaves:
             if len(s.output):
@@ -534,22 +540,27 @@ class EthercatBackend:
 
     def _probe_all(self) -> list[str]:
         """One line per slave that is not in OP (with its AL status code) or does not answer."""
+        return [line for line, _ in self._states()]
+
+    def _states(self) -> list[tuple[str, int | None]]:
+        """(line, AL status code) per slave not in OP, (line, None) per slave that does not
+        answer."""
         import pysoem
 
-        problems = []
+        problems: list[tuple[str, int | None]] = []
         timeout_us = max(_PROBE_TIMEOUT_US, self.config.receive_timeout_us)
         for i, s in enumerate(self._master.slaves):  # type: ignore[union-attr]
             try:
                 raw = s._fprd(0x0130, 6, timeout_us)
             except pysoem.WkcError:
-                problems.append(f"slave {i + 1} ({s.name}) does not answer (cable pulled or "
-                                "slave lost)")
+                problems.append((f"slave {i + 1} ({s.name}) does not answer (cable pulled or "
+                                 "slave lost)", None))
                 continue
             status, code = raw[0], raw[4] | raw[5] << 8
             if status != OP:
-                problems.append(f"slave {i + 1} ({s.name}) left OP: {state_text(status)}, AL "
-                                f"status code 0x{code:04X} "
-                                f"({pysoem.al_status_code_to_string(code)})")
+                problems.append((f"slave {i + 1} ({s.name}) left OP: {state_text(status)}, AL "
+                                 f"status code 0x{code:04X} "
+                                 f"({pysoem.al_status_code_to_string(code)})", code))
         return problems
 
     def _raise_states(self, what: str) -> None:

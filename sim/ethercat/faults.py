@@ -14,17 +14,21 @@ Frame k is the k-th frame with a logical datagram (0-based) since the emulator s
 - `preset`: CoE object `index`:`sub` of slave `slave` holds `value` from the start (a setting an
   earlier tool stored in the terminal's EEPROM, e.g. an EL41x2 with its watchdog disabled);
 - `stuck`: slave `slave` acknowledges SDO writes of `index`:`sub` but keeps its value (a setting
-  the terminal does not take: only a read-back shows it).
+  the terminal does not take: only a read-back shows it);
+- `smlost`: the first `count` writes that configure slave `slave`'s sync manager `sm` (2 outputs,
+  3 inputs) are not taken, as if lost on the way (SOEM's `config_map` does not check these
+  writes' working counter): the slave then refuses SAFE_OP (0x001D outputs, 0x001E inputs).
 On the command line a fault is `KIND:key=value,...`, e.g. `lose:probability=0.001`,
 `lose:at=500,count=20`, `pull:slave=3,at=1000`, `safeop:slave=4,at=1000,code=0x1A`,
 `late:delay_us=1500,at=800,count=3`, `mute:ms=40`, `status:slave=2,byte=0,bit=3,at=500,count=20`,
-`preset:slave=4,index=0x4061,sub=1,value=1`, `stuck:slave=2,index=0x8000,sub=0x24`.
+`preset:slave=4,index=0x4061,sub=1,value=1`, `stuck:slave=2,index=0x8000,sub=0x24`,
+`smlost:slave=4,sm=2`.
 """
 
 from __future__ import annotations
 
 import random
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, TypeAdapter, ValidationError
 
@@ -34,10 +38,12 @@ from sim.ethercat.sii import INPUT_SM_START
 from sim.schema.configfile import StrictModel
 from sim.schema.ethercat import SAFE_OP
 
-__all__ = ["Fault", "FaultError", "FaultInjector", "LateReplies", "LoseFrames", "MuteStart",
-           "PresetObject", "PullCable", "SlaveError", "StatusBit", "StuckObject", "parse_fault"]
+__all__ = ["Fault", "FaultError", "FaultInjector", "LateReplies", "LoseFrames",
+           "LostSyncManagerWrite", "MuteStart", "PresetObject", "PullCable", "SlaveError",
+           "StatusBit", "StuckObject", "parse_fault"]
 
 Frame = Annotated[int, Field(ge=0)]
+_SM_REGISTERS = 0x0800  # SM0's configuration; SM n's at + 8 n (ETG.1000.4, ESC register map)
 
 
 class FaultError(ValueError):
@@ -116,6 +122,30 @@ class StuckObject(StrictModel):
     sub: Annotated[int, Field(ge=0, le=0xFF)]
 
 
+class LostSyncManagerWrite(StrictModel):
+    """The first `count` writes configuring slave `slave`'s sync manager `sm` are not taken."""
+
+    kind: Literal["smlost"] = "smlost"
+    slave: Annotated[int, Field(ge=1)]
+    sm: Literal[2, 3] = 2
+    count: Annotated[int, Field(ge=1)] = 1
+
+
+def _apply_sm(fault: LostSyncManagerWrite, esc: Any) -> None:
+    """Wrap the slave's register writes: a write that sets (nonzero) its SM `sm`'s 8 registers
+    is dropped `count` times (SOEM's clearing of every SM at INIT writes zeros: taken)."""
+    write, start, left = esc._write, _SM_REGISTERS + 8 * fault.sm, [fault.count]
+
+    def lost(ado: int, data: bytes | bytearray) -> None:
+        if left[0] and ado <= start and ado + len(data) >= start + 8 \
+                and any(data[start - ado:start - ado + 8]):
+            left[0] -= 1
+            return
+        write(ado, data)
+
+    esc._write = lost
+
+
 def _apply_coe(fault: PresetObject | StuckObject, od: ObjectDictionary) -> None:
     """The CoE fault on the slave's dictionary (FaultError naming the object if it has none)."""
     try:
@@ -140,7 +170,7 @@ def _apply_coe(fault: PresetObject | StuckObject, od: ObjectDictionary) -> None:
 
 
 AnyFault = (LoseFrames | PullCable | SlaveError | LateReplies | MuteStart | StatusBit
-            | PresetObject | StuckObject)
+            | PresetObject | StuckObject | LostSyncManagerWrite)
 Fault = Annotated[AnyFault, Field(discriminator="kind")]
 _FAULT = TypeAdapter(Fault)
 
@@ -175,12 +205,14 @@ class FaultInjector:
     def __init__(self, faults: list[AnyFault], segment: Segment, seed: int = 0) -> None:
         n = len(segment.slaves)
         for f in faults:
-            if isinstance(f, PullCable | SlaveError | StatusBit | PresetObject | StuckObject) \
-                    and f.slave > n:
+            if isinstance(f, PullCable | SlaveError | StatusBit | PresetObject | StuckObject
+                          | LostSyncManagerWrite) and f.slave > n:
                 raise FaultError(f"fault {f.kind}: slave: expected a position in 1..{n}, "
                                  f"got {f.slave}")
             if isinstance(f, PresetObject | StuckObject):
                 _apply_coe(f, segment.slaves[f.slave - 1].od)
+            if isinstance(f, LostSyncManagerWrite):
+                _apply_sm(f, segment.slaves[f.slave - 1])
         self.faults = faults
         self.segment = segment
         self._rng = random.Random(seed)

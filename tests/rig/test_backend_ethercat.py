@@ -524,6 +524,20 @@ def test_the_biased_dac_is_configured_to_put_out_0_v_of_drive_outside_op(link, e
     assert events[-1]["drive_v"] == pytest.approx(0.0, abs=10 / 32767)
 
 
+def test_a_lost_sync_manager_write_is_brought_up_again(link, emulate) -> None:
+    """SOEM's config_map does not check its SM2 write: lost once (seen in a stress run: the
+    EL4102 refused SAFE_OP with 0x001D), the bring-up is made again and the bus runs."""
+    emu = emulate(ALT, "--fault", "smlost:slave=4,sm=2,count=1")
+    backend = _backend(link, ALT)
+    backend.open()
+    rows = _run(backend, [1.0] * 10)
+    backend.close()
+    assert all(ok for *_, ok, _ in rows[1:])
+    events = emu.stop()
+    assert events[-1]["event"] == "stopped"
+    assert "OP" in _states(events, 4)  # the DAC reached OP on the second bring-up
+
+
 @pytest.mark.parametrize("count", [3, 30])
 def test_a_status_bit_of_the_load_cell_makes_the_cycle_bad_and_is_named(link, emulate,
                                                                         bus_file, count):
