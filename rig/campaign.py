@@ -505,13 +505,13 @@ _DRAIN_S = 10.0
 
 
 def _drain(events: Any, report: Report, summaries: list[RunSummary], timeout: float,
-           started: list[str] | None = None) -> None:
+           started: list[str]) -> None:
     try:
         while True:
             event = events.get(timeout=timeout)
             if isinstance(event, RunEnded):
                 summaries.append(event.summary)
-            elif isinstance(event, RunStarted) and started is not None:
+            elif isinstance(event, RunStarted):
                 started.append(event.run_id)
             report(event)
             timeout = 0.0

@@ -12,7 +12,7 @@ import contextlib
 import os
 from pathlib import Path
 
-__all__ = ["write_whole"]
+__all__ = ["named", "write_whole"]
 
 
 def write_whole(path: str | Path, data: bytes | str) -> None:
@@ -30,4 +30,9 @@ def write_whole(path: str | Path, data: bytes | str) -> None:
     except OSError as exc:
         with contextlib.suppress(OSError):
             part.unlink()
-        raise OSError(exc.errno, f"cannot write {path}: {exc.strerror or exc}") from exc
+        raise named(path, exc) from exc
+
+
+def named(path: str | Path, exc: OSError) -> OSError:
+    """`exc` as an OSError whose message names `path` (a write's own error does not)."""
+    return OSError(exc.errno, f"cannot write {path}: {exc.strerror or exc}")

@@ -29,7 +29,7 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from rig.files import write_whole
+from rig.files import named, write_whole
 from sim.schema.runfile import ASIDE, RUNS
 
 __all__ = ["ANALYSIS", "RESERVED", "CampaignFolder", "FolderError", "PlannedRun",
@@ -121,7 +121,7 @@ class CampaignFolder:
                 os.ftruncate(fd, 0)
                 os.write(fd, holder)
             except OSError as exc:  # a full disk: the lock holds, the file says nobody
-                raise OSError(exc.errno, f"cannot write {path}: {exc.strerror}") from exc
+                raise named(path, exc) from exc
             yield fd
         finally:
             os.close(fd)

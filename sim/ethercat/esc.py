@@ -41,7 +41,7 @@ from sim.ethercat.sii import INPUT_SM_START, OUTPUT_SM_START
 from sim.ethercat.terminals import DEVICE_TYPE_MDP, MAILBOX_BYTES, Terminal, safe_outputs
 from sim.schema.ethercat import AL_CODES, ERROR, INIT, OP, PRE_OP, SAFE_OP, state_text
 
-__all__ = ["AL_CODES", "INIT", "OP", "PRE_OP", "SAFE_OP", "SlaveController", "StateListener",
+__all__ = ["AL_CODES", "INIT", "OP", "PRE_OP", "SAFE_OP", "SM0", "SlaveController", "StateListener",
            "state_text"]
 
 MEM_SIZE = 0x2000
@@ -51,11 +51,11 @@ _EEP_CONTROL, _EEP_ADDRESS, _EEP_DATA = 0x0502, 0x0504, 0x0508
 _EEP_READ64 = 0x0040
 _EEP_CMD_ERROR = 0x2000
 _WD_DIVIDER, _WD_PDI, _WD_PROCESS = 0x0400, 0x0410, 0x0420
-_FMMU0, _SM0 = 0x0600, 0x0800
+_FMMU0, SM0 = 0x0600, 0x0800  # FMMU0's and SM0's registers; FMMU/SM n's at + 16 n / + 8 n
 _N_FMMU, _N_SM = 3, 4
 _READONLY = ((0x0000, 0x0010), (0x0110, 0x0112), (_AL_STATUS, 0x0136),
-             *((_SM0 + 8 * i + 5, _SM0 + 8 * i + 6) for i in range(_N_SM)),
-             *((_SM0 + 8 * i + 7, _SM0 + 8 * i + 8) for i in range(_N_SM)))
+             *((SM0 + 8 * i + 5, SM0 + 8 * i + 6) for i in range(_N_SM)),
+             *((SM0 + 8 * i + 7, SM0 + 8 * i + 8) for i in range(_N_SM)))
 _SM_FULL = 0x08
 _READS = frozenset({APRD, FPRD, BRD})
 _READ_WRITES = frozenset({APRW, FPRW, BRW})
@@ -196,7 +196,7 @@ class SlaveController:
                                          (self.input_bytes, 3, INPUT_SM_START, 0x001E)):
             if not n_bytes:
                 continue
-            phys, length, _, _, activate = struct.unpack_from("<HHBBB", self.mem, _SM0 + 8 * sm)
+            phys, length, _, _, activate = struct.unpack_from("<HHBBB", self.mem, SM0 + 8 * sm)
             if (phys, length, activate & 1) != (start, n_bytes, 1):
                 return code
         return 0
@@ -242,9 +242,9 @@ class SlaveController:
             self._watchdog_time()
         if ado < _FMMU0 + 16 * _N_FMMU and end > _FMMU0:
             self._map_fmmus()
-        if ado < _SM0 + 8 * _N_SM and end > _SM0:
+        if ado < SM0 + 8 * _N_SM and end > SM0:
             self._watchdog_time()
-            if self.coe is not None and ado <= _SM0 + 14 < end:
+            if self.coe is not None and ado <= SM0 + 14 < end:
                 self._repeat_request()
         if self.coe is not None:
             self._mailbox_write(ado, end)
@@ -252,7 +252,7 @@ class SlaveController:
     # -- mailbox ------------------------------------------------------------------------------
     def _sm_area(self, sm: int) -> tuple[int, int, bool]:
         """(start, length, activated) of sync manager `sm` as the master programmed it."""
-        start, length, _, _, activate = struct.unpack_from("<HHBBB", self.mem, _SM0 + 8 * sm)
+        start, length, _, _, activate = struct.unpack_from("<HHBBB", self.mem, SM0 + 8 * sm)
         return start, length, bool(activate & 1)
 
     def _mailbox_write(self, ado: int, end: int) -> None:
@@ -270,20 +270,20 @@ class SlaveController:
         if not on or not length:
             return
         self.mem[start:start + length] = self._reply[:length].ljust(length, b"\0")
-        self.mem[_SM0 + 8 + 5] |= _SM_FULL
+        self.mem[SM0 + 8 + 5] |= _SM_FULL
 
     def _mailbox_read(self, ado: int, end: int) -> None:
         start, length, _ = self._sm_area(1)
         if length and ado <= start + length - 1 < end:
-            self.mem[_SM0 + 8 + 5] &= ~_SM_FULL & 0xFF
+            self.mem[SM0 + 8 + 5] &= ~_SM_FULL & 0xFF
 
     def _repeat_request(self) -> None:
         """SM1's repeat request (activate bit 1) toggled: the last reply again, acknowledged."""
-        request, ack = self.mem[_SM0 + 14] & 0x02, self.mem[_SM0 + 15] & 0x02
+        request, ack = self.mem[SM0 + 14] & 0x02, self.mem[SM0 + 15] & 0x02
         if request != ack:
             if self._reply:
                 self._put_reply()
-            self.mem[_SM0 + 15] ^= 0x02
+            self.mem[SM0 + 15] ^= 0x02
 
     def _eeprom_command(self) -> None:
         control = self.mem[_EEP_CONTROL] | self.mem[_EEP_CONTROL + 1] << 8
@@ -301,7 +301,7 @@ class SlaveController:
         divider, ticks = (struct.unpack_from("<H", self.mem, a)[0] for a in (_WD_DIVIDER,
                                                                              _WD_PROCESS))
         self.watchdog_s = ticks * (divider + 2) * 40e-9
-        sm2_control = self.mem[_SM0 + 16 + 4]
+        sm2_control = self.mem[SM0 + 16 + 4]
         self._watchdog_on = bool(self.output_bytes and ticks and sm2_control & 0x40)
 
     def _map_fmmus(self) -> None:

@@ -28,11 +28,12 @@ On the command line a fault is `KIND:key=value,...`, e.g. `lose:probability=0.00
 from __future__ import annotations
 
 import random
-from typing import Annotated, Any, Literal
+from typing import Annotated, Literal
 
 from pydantic import Field, TypeAdapter, ValidationError
 
 from sim.ethercat.coe import ObjectDictionary, SdoAbort
+from sim.ethercat.esc import SM0, SlaveController
 from sim.ethercat.segment import Segment
 from sim.ethercat.sii import INPUT_SM_START
 from sim.schema.configfile import StrictModel
@@ -43,7 +44,6 @@ __all__ = ["Fault", "FaultError", "FaultInjector", "LateReplies", "LoseFrames",
            "StatusBit", "StuckObject", "parse_fault"]
 
 Frame = Annotated[int, Field(ge=0)]
-_SM_REGISTERS = 0x0800  # SM0's configuration; SM n's at + 8 n (ETG.1000.4, ESC register map)
 
 
 class FaultError(ValueError):
@@ -131,10 +131,10 @@ class LostSyncManagerWrite(StrictModel):
     count: Annotated[int, Field(ge=1)] = 1
 
 
-def _apply_sm(fault: LostSyncManagerWrite, esc: Any) -> None:
+def _apply_sm(fault: LostSyncManagerWrite, esc: SlaveController) -> None:
     """Wrap the slave's register writes: a write that sets (nonzero) its SM `sm`'s 8 registers
     is dropped `count` times (SOEM's clearing of every SM at INIT writes zeros: taken)."""
-    write, start, left = esc._write, _SM_REGISTERS + 8 * fault.sm, [fault.count]
+    write, start, left = esc._write, SM0 + 8 * fault.sm, [fault.count]
 
     def lost(ado: int, data: bytes | bytearray) -> None:
         if left[0] and ado <= start and ado + len(data) >= start + 8 \
@@ -143,7 +143,7 @@ def _apply_sm(fault: LostSyncManagerWrite, esc: Any) -> None:
             return
         write(ado, data)
 
-    esc._write = lost
+    esc._write = lost  # type: ignore[method-assign]
 
 
 def _apply_coe(fault: PresetObject | StuckObject, od: ObjectDictionary) -> None:
