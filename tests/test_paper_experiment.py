@@ -1,7 +1,7 @@
 """The paper's experiment (Section 5.2), reduced for CI: the trend directions on the simulated rig.
 
-`configs/paper-experiment.yaml` itself, cut to three levels (1, 5, 13 N: beta = 15, 3, 1.15) and
-three repetitions, acquired with `rig.campaign.run_campaign` and analysed as `rig analyze` does
+`configs/paper-experiment.yaml` itself, cut to its two end levels (1 and 13 N: beta = 15 and 1.15)
+and three repetitions, acquired with `rig.campaign.run_campaign` and analysed as `rig analyze` does
 (`analysis.campaign_data.scan_campaign`, `analysis.study.analyze`). The assertions are the paper's
 directions, not its numbers: the bolt removal's error grows with beta (Eq. 27's band error at
 beta = 15 above the one at beta = 1.15), the damper removal's falls with beta (Eq. 28's eps and the
@@ -20,7 +20,7 @@ from rig.campaign import Selection, run_campaign
 from rig.config import load_campaign
 
 ROOT = Path(__file__).parents[1]
-LEVELS_N = [1.0, 5.0, 13.0]
+LEVELS_N = [1.0, 13.0]  # the two ends of the paper's beta range: the directions' test
 
 pytestmark = pytest.mark.xdist_group("paper")  # one worker acquires the module's campaign, once
 REPETITIONS = 3

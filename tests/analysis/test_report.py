@@ -328,21 +328,26 @@ def _dom_after(page: str, script: str, tmp_path: Path) -> str:
 def test_placed_cursors_read_two_points_and_their_difference(page: str, tmp_path: Path) -> None:
     """Two cursors placed on a scenario's FRF (as two clicks would) draw two dashed lines over the
     figure's own shading and read x, y and B - A in the axes' units; a third moves A; a
-    double-click clears them and leaves the shading."""
-    place = ("var gd = document.querySelector('#frf-safe .plotly-graph-div');"
-             "var L = gd._fullLayout, own = (L.shapes || []).length;"
-             "gd.rigPlace(2.5, -80, L.xaxis, L.yaxis, 'mean');"
-             "gd.rigPlace(3.25, -86.5, L.xaxis, L.yaxis, 'mean');"
-             "document.title = 'shapes ' + own + ' ' + gd._fullLayout.shapes.length;")
-    dom = _dom_after(page, place, tmp_path)
-    assert "A: 2.5000 Hz, -80.000 dB re 1 m/N (mean)" in dom
-    assert "B: 3.2500 Hz, -86.500 dB re 1 m/N (mean)" in dom
-    assert "B - A: 0.7500 Hz, -6.500 dB re 1 m/N" in dom
-    own, now = map(int, dom.split("<title>shapes ", 1)[1].split("<", 1)[0].split())
+    double-click clears them and leaves the shading. One page: the figure's rendered text and
+    shape count are kept after each step (`<pre id="after-N">`)."""
+    steps = ["gd.rigPlace(2.5, -80, L.xaxis, L.yaxis, 'mean');"
+             "gd.rigPlace(3.25, -86.5, L.xaxis, L.yaxis, 'mean');",
+             "gd.rigPlace(4.0, -90, L.xaxis, L.yaxis, '');",
+             "gd.emit('plotly_doubleclick');"]
+    script = ("var gd = document.querySelector('#frf-safe .plotly-graph-div');"
+              "var L = gd._fullLayout, own = (L.shapes || []).length;"
+              "function keep(n) { var e = document.createElement('pre'); e.id = 'after-' + n;"
+              " e.textContent = 'shapes ' + own + ' ' + gd._fullLayout.shapes.length + ' | '"
+              " + gd.textContent; document.body.appendChild(e); }"
+              + "".join(f"setTimeout(function () {{ {step} setTimeout(function () {{ keep({i}); }},"
+                        f" 500); }}, {1000 * (i + 1)});" for i, step in enumerate(steps)))
+    dom = _dom_after(page, script, tmp_path)
+    placed, moved, cleared = (dom.split(f'<pre id="after-{i}">', 1)[1].split("</pre>", 1)[0]
+                              for i in range(3))
+    assert "A: 2.5000 Hz, -80.000 dB re 1 m/N (mean)" in placed
+    assert "B: 3.2500 Hz, -86.500 dB re 1 m/N (mean)" in placed
+    assert "B - A: 0.7500 Hz, -6.500 dB re 1 m/N" in placed
+    own, now = map(int, placed.split("shapes ", 1)[1].split(" | ", 1)[0].split())
     assert own > 0 and now == own + 2  # the coherence shading kept, two cursor lines added
-    moved = _dom_after(page, place + "gd.rigPlace(4.0, -90, L.xaxis, L.yaxis, '');",
-                                   tmp_path)
     assert "A: 4.0000 Hz, -90.000 dB re 1 m/N" in moved and "B: 3.2500 Hz" in moved
-    cleared = _dom_after(page, place + "gd.emit('plotly_doubleclick');"
-                         "document.title = 'after ' + gd._fullLayout.shapes.length;", tmp_path)
-    assert "B - A: 0.7500" not in cleared and f"<title>after {own}<" in cleared
+    assert "B - A: 0.7500" not in cleared and cleared.startswith(f"shapes {own} {own} |")

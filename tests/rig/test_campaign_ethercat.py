@@ -5,8 +5,9 @@ The master opens the reference bus file with the functional-test timing (`bus_fi
 `conftest.FUNCTIONAL_TIMING`), so no frame is lost but those the faults lose, whatever the host's
 load: the runs' counts are exact.
 
-- The FRF of a paced run over the bus agrees with the same run on the in-process backend (same
-  plant, scenario and per-run seed) within the random error of the two H1 estimates.
+- The FRFs of paced runs over the bus (an emulator per run, started by `rig acquire`) agree with
+  the same runs on the in-process backend (same plant, scenario and per-run seed) within the
+  random error of the two H1 estimates, a response channel on an EL3102 input too.
 - The bus's counts are in the run file's stop record (`bus_*`).
 - Each injected fault gets its documented reaction (docs/ethercat.md): lost frames within limits:
   the run completes, ramps to 0 V and records the count; a cable pull or a slave in SAFE_OP: the run
@@ -131,13 +132,16 @@ def _assert_agrees_with_twin(bus, local) -> None:
 
 
 @pytest.mark.slow
-def test_a_paced_run_over_the_bus_has_the_frf_of_the_same_run_in_process(tmp_path, link,
-                                                                        emulate, bus_file):
-    summary, bus, emu = _over_bus(tmp_path, link, emulate, bus_file(), duration_s=24.0)
+def test_a_paced_run_over_the_bus_counts_the_bus_and_ends_with_the_drive_at_0_v(
+        tmp_path, link, emulate, bus_file):
+    """A paced run on an emulator started by hand: its stop record has the bus's counts (none
+    lost), its seed is not known to the master, and the emulator's last event is its stop at 0 V.
+    (Its FRF against the in-process twin's: the emulator-per-run test below.)"""
+    summary, bus, emu = _over_bus(tmp_path, link, emulate, bus_file())
     events = emu.stop()
     assert summary.status == "complete" and bus.end_status == "complete"
     assert bus.start["backend_kind"] == "ethercat" and bus.start["mode"] == "realtime"
-    sim = _campaign(tmp_path, f"{{backend: sim, plant: {PLANT}, seed: {SEED}}}", duration_s=24.0)
+    sim = _campaign(tmp_path, f"{{backend: sim, plant: {PLANT}, seed: {SEED}}}", duration_s=4.0)
     _, local = _acquire(sim, tmp_path / "sim", realtime=False)
     assert local.metadata["seed"] == run_seed(SEED, RUN)
     # the bus's counts in the stop record
@@ -146,8 +150,6 @@ def test_a_paced_run_over_the_bus_has_the_frf_of_the_same_run_in_process(tmp_pat
     assert st["bad_cycles"] == st["bus_lost_frames"] == st["bus_wkc_errors"] == 0
     assert local.stop["bus_cycles"] == -1  # the in-process backend has no bus
     assert bus.metadata["seed"] == -1  # an emulator started by hand: its seed is not known here
-
-    _assert_agrees_with_twin(bus, local)
     assert events[-1]["event"] == "stopped" and events[-1]["drive_v"] == 0.0
 
 
@@ -210,6 +212,23 @@ def test_the_demo_campaign_header_gives_each_runs_seed():
 
 
 # -- rig acquire starts the emulator (rig.emulator) ----------------------------------------------
+ALT = ROOT / "configs/rig/alt.yaml"
+TIP_INPUT = """  inputs:
+    tip:                   # EL3102 channel 2: an accelerometer's conditioner, 1 V per m/s^2
+      slave: EL3102
+      object: "0x6010:11"
+      type: s16
+      scale: 3.0518509475997192e-4   # 1 (m/s^2)/V x 10 V / 32767
+      unit: m/s^2
+  drive:"""
+TABLE = """channels:
+  - {{name: force, quantity: force, unit: N, node: pan-head, input: load_cell, reference: true}}
+  - {{name: head, quantity: displacement, unit: m, node: pan-head, input: encoder}}
+  - {{name: tip, quantity: acceleration, unit: m/s^2, node: bar-vertical, input: {tip},
+     sensor: {{make: PCB, model: 352C33, serial: LW260119}}}}
+"""
+
+
 TWO_SCENARIOS = "[{name: safe, damaged: false}, {name: bolt-removed, damaged: true}]"
 
 
@@ -234,12 +253,18 @@ def _our_emulators(interface: str) -> list[str]:
 @pytest.mark.slow
 def test_rig_acquire_starts_the_emulator_per_run_with_its_seed_and_removes_what_it_made(
         tmp_path, link, bus_file):
+    """Two scenarios on the alt bus with the bar tip's accelerometer on the EL3102's second input:
+    `rig acquire` starts an emulator per run (the run's scenario, seed and `--channels`) and
+    removes the pair it made; each run has the FRFs of its in-process twin, the tip's to the force
+    too (within 1 % where both are coherent)."""
     # `link` only shows a veth pair can be made here; rig acquire makes its own pair
     tag = os.getpid() % 100000
     master, emulator = f"ecm{tag}a", f"ecs{tag}a"
     assert link_kind(master) is None and link_kind(emulator) is None
-    bus = _campaign(tmp_path, _emulated_rig(master, emulator, bus_file()), duration_s=DURATION_S,
-                    scenarios=TWO_SCENARIOS)
+    bus = _campaign(tmp_path, _emulated_rig(master, emulator, bus_file(ALT, **{"  drive:":
+                                                                                 TIP_INPUT})),
+                    duration_s=DURATION_S, scenarios=TWO_SCENARIOS)
+    bus.path.write_text(bus.path.read_text() + TABLE.format(tip="tip"))
     # no --realtime: an EtherCAT campaign is paced by default
     res = subprocess.run([sys.executable, "-m", "rig", "acquire", str(bus.path), "--yes",
                           "--no-view", "--out", str(tmp_path / "bus")],
@@ -250,8 +275,9 @@ def test_rig_acquire_starts_the_emulator_per_run_with_its_seed_and_removes_what_
     assert _our_emulators(emulator) == []
     sim = _campaign(tmp_path, f"{{backend: sim, plant: {PLANT}, seed: {SEED}}}",
                     duration_s=DURATION_S, scenarios=TWO_SCENARIOS)
-    run_campaign(sim, out=tmp_path / "sim", selection=Selection(), resume=False, realtime=False,
-                 confirm=lambda _: True, report=lambda _: None)
+    sim.path.write_text(sim.path.read_text() + TABLE.format(tip="model"))
+    run_campaign(load_campaign(sim.path), out=tmp_path / "sim", selection=Selection(),
+                 resume=False, realtime=False, confirm=lambda _: True, report=lambda _: None)
     for scenario in ("safe", "bolt-removed"):
         over_bus = read_run(tmp_path / f"bus/runs/{scenario}/L1-7N/rep01.h5")
         twin = read_run(tmp_path / f"sim/runs/{scenario}/L1-7N/rep01.h5")
@@ -262,9 +288,17 @@ def test_rig_acquire_starts_the_emulator_per_run_with_its_seed_and_removes_what_
         with h5py.File(tmp_path / f"bus/runs/{scenario}/L1-7N/rep01.h5") as f:
             emulator_args = f["start/backend_details"].attrs["emulator"]
         assert f"--scenario {scenario} --seed {seed} " in emulator_args
+        assert "--channels" in emulator_args
         st = over_bus.stop
         assert st["bad_cycles"] == 0, {k: v for k, v in st.items() if k.startswith(("bus_", "bad"))}
         _assert_agrees_with_twin(over_bus, twin)
+    # the tip of the loose bar (its own motion; the bolted bar moves with the pan head)
+    h_bus, h_sim = _frf(over_bus, "force_n", "ch_tip"), _frf(twin, "force_n", "ch_tip")
+    coherent = np.minimum(h_bus.coherence, h_sim.coherence) >= MIN_COHERENCE
+    assert coherent.sum() >= 0.5 * len(coherent)
+    rel = np.abs(h_bus.h - h_sim.h)[coherent] / np.abs(h_sim.h)[coherent]
+    assert rel.max() <= 0.01, rel.max()
+    assert np.max(np.abs(over_bus.column("ch_tip"))) > 1.0  # the bar's own motion, m/s^2
 
 
 def _started(tmp_path: Path, master: str, emulator: str, bus: Path) -> subprocess.Popen:
@@ -360,57 +394,6 @@ def test_an_emulated_campaign_on_a_pair_already_served_is_refused(tmp_path, link
     assert link_kind(link[0]) == ("veth", link[1])  # a pair it did not make is left
 
 
-ALT = ROOT / "configs/rig/alt.yaml"
-TIP_INPUT = """  inputs:
-    tip:                   # EL3102 channel 2: an accelerometer's conditioner, 1 V per m/s^2
-      slave: EL3102
-      object: "0x6010:11"
-      type: s16
-      scale: 3.0518509475997192e-4   # 1 (m/s^2)/V x 10 V / 32767
-      unit: m/s^2
-  drive:"""
-TABLE = """channels:
-  - {{name: force, quantity: force, unit: N, node: pan-head, input: load_cell, reference: true}}
-  - {{name: head, quantity: displacement, unit: m, node: pan-head, input: encoder}}
-  - {{name: tip, quantity: acceleration, unit: m/s^2, node: bar-vertical, input: {tip},
-     sensor: {{make: PCB, model: 352C33, serial: LW260119}}}}
-"""
-
-
-@pytest.mark.slow
-def test_a_response_channel_on_an_el3102_input_has_the_in_process_frf(tmp_path, link, bus_file):
-    """The bar tip's accelerometer on the EL3102's second input of the alt bus, over the emulated
-    segment that `rig acquire` starts (its `--channels`), against the same channel simulated in
-    process: the tip's FRF to the force agrees within 1 % where both are coherent."""
-    tag = os.getpid() % 100000
-    master, emulator = f"ecm{tag}c", f"ecs{tag}c"
-    bus = bus_file(ALT, **{"  drive:": TIP_INPUT})
-    over = _campaign(tmp_path, _emulated_rig(master, emulator, bus), duration_s=DURATION_S,
-                     scenarios=TWO_SCENARIOS)
-    over.path.write_text(over.path.read_text() + TABLE.format(tip="tip"))
-    # the damaged scenario only (the bar's own motion; the bolted bar moves with the pan head)
-    res = subprocess.run([sys.executable, "-m", "rig", "acquire", str(over.path), "--yes",
-                          "--no-view", "--scenario", "bolt-removed",
-                          "--out", str(tmp_path / "bus")],
-                         cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0, res.stdout + res.stderr
-    sim = _campaign(tmp_path, f"{{backend: sim, plant: {PLANT}, seed: {SEED}}}",
-                    duration_s=DURATION_S, scenarios=TWO_SCENARIOS)
-    sim.path.write_text(sim.path.read_text() + TABLE.format(tip="model"))
-    run_campaign(load_campaign(sim.path), out=tmp_path / "sim",
-                 selection=Selection(scenarios=["bolt-removed"]), resume=False, realtime=False,
-                 confirm=lambda _: True, report=lambda _: None)
-    run = "runs/bolt-removed/L1-7N/rep01.h5"
-    over_bus, twin = read_run(tmp_path / "bus" / run), read_run(tmp_path / "sim" / run)
-    assert over_bus.end_status == "complete" and over_bus.stop["bad_cycles"] == 0
-    with h5py.File(tmp_path / "bus" / run) as f:
-        assert "--channels" in f["start/backend_details"].attrs["emulator"]
-    h_bus, h_sim = _frf(over_bus, "force_n", "ch_tip"), _frf(twin, "force_n", "ch_tip")
-    coherent = np.minimum(h_bus.coherence, h_sim.coherence) >= MIN_COHERENCE
-    assert coherent.sum() >= 0.5 * len(coherent)
-    rel = np.abs(h_bus.h - h_sim.h)[coherent] / np.abs(h_sim.h)[coherent]
-    assert rel.max() <= 0.01, rel.max()
-    assert np.max(np.abs(over_bus.column("ch_tip"))) > 1.0  # the bar's own motion, m/s^2
 
 
 def test_a_channel_on_an_input_the_bus_file_lacks_is_refused(tmp_path, bus_file):

@@ -408,13 +408,14 @@ def test_closed_loop_meets_the_targets_at_the_hardest_level() -> None:
     to the next near 8.7 Hz, which inverting at once (the default) chases: this plant repeats
     itself from run to run, so a slow correction in learned runs (4 windows) gets the third run
     within 0.25 dB, and does clearly better than the default."""
-    first = _campaign(1.0, ChirpConfig(), 1)[0]["quality"]
+    default = _campaign(1.0, ChirpConfig(), 3)
+    first = default[0]["quality"]  # a first run learns nothing: the same in both campaigns
     assert first.max_abs_db <= 0.5 and first.rms_db <= 0.1
     patient = _campaign(1.0, ChirpConfig(), 3, ControlConfig(correction_time_windows_learned=4))
+    assert patient[0]["quality"] == first
     third = patient[2]["quality"]
     assert third.max_abs_db <= 0.25 and third.rms_db <= 0.5 * first.rms_db
     assert patient[2]["binned"].max_abs_db <= 0.1
-    default = _campaign(1.0, ChirpConfig(), 3)
     assert default[2]["quality"].max_abs_db > 1.5 * third.max_abs_db
     assert default[2]["quality"].max_abs_db < first.max_abs_db
 

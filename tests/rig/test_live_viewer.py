@@ -81,12 +81,13 @@ def rerun_processes(marker: str) -> list[int]:
     return out
 
 
-def acquire(campaign: Path, tmp_path: Path, env: dict[str, str]) -> subprocess.Popen[str]:
-    """`rig acquire --realtime` of the campaign into tmp_path/out, started. In real time, as an
-    operator watches the rig: the view streams every row (in virtual time its child drops what it
-    cannot stream)."""
+def acquire(campaign: Path, tmp_path: Path, env: dict[str, str],
+            pace: str = "--realtime") -> subprocess.Popen[str]:
+    """`rig acquire --realtime` (or `pace`) of the campaign into tmp_path/out, started. In real
+    time, as an operator watches the rig: the view streams every row (in virtual time its child
+    drops what it cannot stream)."""
     return subprocess.Popen([sys.executable, "-m", "rig", "acquire", str(campaign), "--yes",
-                             "--realtime", "--out", str(tmp_path / "out")], env=env,
+                             pace, "--out", str(tmp_path / "out")], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -156,7 +157,8 @@ def test_acquire_without_a_display_spawns_no_viewer_and_runs(tmp_path: Path,
                                                              one_run: Path) -> None:
     marker = uuid.uuid4().hex
     try:
-        proc = acquire(one_run, tmp_path, child_env(marker, None))
+        # whether a viewer is spawned does not depend on the pace: in virtual time, to be quick
+        proc = acquire(one_run, tmp_path, child_env(marker, None), "--virtual")
         _, stderr = proc.communicate(timeout=300)
         assert proc.returncode == 0, stderr[-2000:]
         assert rerun_processes(marker) == []
