@@ -26,6 +26,7 @@ from rig.cli.common import EXIT_INPUT, task_progress
 from rig.config import load_campaign
 from rig.plan import predict
 from rig.testing.campaign import FakeScenario, record_campaign
+from sim.schema import executor as executor_module
 from sim.schema.executor import connect
 
 pytest.importorskip("distributed")
@@ -208,16 +209,22 @@ def test_task_progress_on_a_terminal(monkeypatch: pytest.MonkeyPatch) -> None:
     assert stream.getvalue().endswith("\n")
 
 
-def test_a_scheduler_that_does_not_answer_exits_2_naming_it(sim_campaign) -> None:
+@pytest.fixture
+def short_wait(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A scheduler waited for 0.5 s, not 5 (nothing listens: the wait is all the test takes)."""
+    monkeypatch.setattr(executor_module, "CONNECT_TIMEOUT_S", 0.5)
+
+
+def test_a_scheduler_that_does_not_answer_exits_2_naming_it(sim_campaign, short_wait) -> None:
     address = f"tcp://127.0.0.1:{free_port()}"
     result = run("plan", sim_campaign("nobody", seed=1, scenarios=("safe", "bolt-removed")),
                  "--cluster", address)
     assert result.exit_code == EXIT_INPUT
-    assert f"--cluster {address}: no Dask scheduler answered within 5 s" in result.stderr
+    assert f"--cluster {address}: no Dask scheduler answered within 0.5 s" in result.stderr
 
 
 def test_rig_acquire_refuses_a_cluster_for_a_rig_a_paced_run_or_the_live_view(
-        sim_campaign, tmp_path: Path) -> None:
+        sim_campaign, tmp_path: Path, short_wait) -> None:
     sim = sim_campaign("real", seed=1)
     real = tmp_path / "real-rig.yaml"
     real.write_text(sim.read_text().replace(
@@ -235,7 +242,7 @@ def test_rig_acquire_refuses_a_cluster_for_a_rig_a_paced_run_or_the_live_view(
     address = f"tcp://127.0.0.1:{free_port()}"
     result = run("acquire", sim, "--cluster", address, "--yes", "--out", tmp_path / "none")
     assert result.exit_code == EXIT_INPUT, result.output
-    assert f"--cluster {address}: no Dask scheduler answered within 5 s" in result.stderr
+    assert f"--cluster {address}: no Dask scheduler answered within 0.5 s" in result.stderr
     assert not (tmp_path / "none").exists()
 
 
