@@ -293,6 +293,8 @@ def test_rig_acquire_starts_the_emulator_per_run_with_its_seed_and_removes_what_
         assert st["bad_cycles"] == 0, {k: v for k, v in st.items() if k.startswith(("bus_", "bad"))}
         _assert_agrees_with_twin(over_bus, twin)
     # the tip of the loose bar (its own motion; the bolted bar moves with the pan head)
+    run = "runs/bolt-removed/L1-7N/rep01.h5"
+    over_bus, twin = read_run(tmp_path / "bus" / run), read_run(tmp_path / "sim" / run)
     h_bus, h_sim = _frf(over_bus, "force_n", "ch_tip"), _frf(twin, "force_n", "ch_tip")
     coherent = np.minimum(h_bus.coherence, h_sim.coherence) >= MIN_COHERENCE
     assert coherent.sum() >= 0.5 * len(coherent)
