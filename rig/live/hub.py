@@ -9,14 +9,16 @@
   `0.0.0.0`/`::`), and says on stderr, once, when the hub it starts is reachable from other hosts.
 
 A hub runs in its own process, so its memory is bounded by its limits, whoever connects or not.
-`close()` stops the server (SIGINT), gives the .rrd file rerun's footer (`rerun rrd migrate`) and
-leaves the viewer open.
+`close()` stops the server (SIGTERM), gives the .rrd file rerun's footer (`rerun rrd migrate`) and
+leaves the viewer open. Not SIGINT: rerun's server has a handler for neither (both end it at once,
+what it received is on disk before, see `_wait_until_settled`), and a command started as a
+background job of a non-interactive shell (`rig acquire ... &` in a script) ignores SIGINT, and so
+do its children: the server went on until the stop's timeout and was killed.
 """
 
 from __future__ import annotations
 
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -134,7 +136,7 @@ class LiveHub:
             return
         if self.options.rrd is not None:
             _wait_until_settled(self.options.rrd)
-        server.send_signal(signal.SIGINT)
+        server.terminate()
         try:
             server.wait(STOP_TIMEOUT_S)
         except subprocess.TimeoutExpired:

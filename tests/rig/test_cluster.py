@@ -63,15 +63,16 @@ def dask_cluster(cwd: Path, workers: int = 2, env: dict[str, str] | None = None
         with Client(address, timeout=60) as client:
             client.wait_for_workers(workers, timeout=120)
         yield address, procs[1:]
-    finally:
-        for p in reversed(procs):
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+    finally:  # the workers first, while the scheduler they say goodbye to is there
+        for group in (procs[1:], procs[:1]):
+            for p in group:
+                p.terminate()
+            for p in group:
+                try:
+                    p.wait(timeout=20)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,7 @@ from rig.live.replay import replay
 from rig.live.stream import welch_frf
 from rig.live.view import LiveView
 from rig.live.wire import LiveResponse, RunLabel, live_responses
-from rig.loop.cycle import run_once
+from rig.loop.cycle import RING_S, run_once
 from rig.loop.limits import Limits
 from rig.recorder import Recorder
 from rig.stimulus.excitation import ChirpConfig, ControlConfig, Excitation
@@ -47,11 +47,15 @@ LIMITS = Limits(max_force_n=100.0, max_displacement_m=0.1, max_drive_v=10.0,
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Path]:
-    """A 12 s chirp (1-10 Hz, 5 N) on the simulated pantograph with a tip accelerometer and a
-    frame velocity sensor, recorded to HDF5 and to .rrd through the hub; then replayed."""
+    """A 6.5 s chirp (1-10 Hz, 5 N) on the simulated pantograph with a tip accelerometer and a
+    frame velocity sensor, recorded to HDF5 and to .rrd through the hub; then replayed. The run
+    (7.3 s) fits in the loop's ring (`RING_S`), so the live view, a lossy reader, is never
+    overtaken however slow its child is on this host (a 12.8 s run missed rows 3 times in 5
+    alone on an idle box)."""
     tmp = tmp_path_factory.mktemp("live-responses")
-    chirp = ChirpConfig(f_start_hz=1.0, f_stop_hz=10.0, duration_s=12.0, fade_in_s=0.5,
+    chirp = ChirpConfig(f_start_hz=1.0, f_stop_hz=10.0, duration_s=6.5, fade_in_s=0.5,
                         fade_out_s=0.3)
+    assert chirp.total_s + 0.1 < RING_S
     h5, rrd, replayed = tmp / "rep01.h5", tmp / "run.rrd", tmp / "replay.rrd"
     backend = SimBackend(load_plant(ROOT / "configs/plant/pantograph.yaml"), "safe", seed=1,
                          channels=list(TABLE))
